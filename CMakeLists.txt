@@ -1,0 +1,43 @@
+cmake_minimum_required(VERSION 3.25)
+project(d4gr VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(D4GR_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(D4GR_TSAN "Build with ThreadSanitizer" OFF)
+option(D4GR_BUILD_BENCH "Build the Google Benchmark suites" ON)
+
+# Warnings for every project target; third-party headers are included as SYSTEM.
+add_library(d4gr_warnings INTERFACE)
+target_compile_options(d4gr_warnings INTERFACE -Wall -Wextra -Werror)
+
+if(D4GR_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(D4GR_TSAN)
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
+endif()
+
+find_package(Threads REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(SQLite3 REQUIRED)
+find_package(Boost 1.80 REQUIRED)
+find_package(GTest REQUIRED)
+
+enable_testing()
+
+add_subdirectory(engine)
+add_subdirectory(api)
+add_subdirectory(storage)
+add_subdirectory(server)
+add_subdirectory(tools)
+add_subdirectory(tests)
+if(D4GR_BUILD_BENCH)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,1 @@
+# The server is built by the server issue; nothing here yet.

@@ -1,0 +1,5 @@
+file(GLOB D4GR_ENGINE_TESTS CONFIGURE_DEPENDS *.cpp)
+add_executable(engine_tests ${D4GR_ENGINE_TESTS})
+target_link_libraries(engine_tests PRIVATE d4gr_engine d4gr_api GTest::gtest_main d4gr_warnings)
+target_compile_definitions(engine_tests PRIVATE D4GR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+gtest_discover_tests(engine_tests DISCOVERY_TIMEOUT 60)

@@ -1,0 +1,2 @@
+add_executable(d4gr-eval eval/main.cpp eval/report.cpp)
+target_link_libraries(d4gr-eval PRIVATE d4gr_api d4gr_engine d4gr_warnings)
