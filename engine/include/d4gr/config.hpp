@@ -1,0 +1,50 @@
+// Every constant of the recognition engine, in one value. Named presets:
+//   paper()    - the settings of the D4GR paper's code (lineage F/B of
+//                algorithm.md): threshold 0.76, normalised step posterior,
+//                belief update weighted by the posterior. The default.
+//   wang2017() - Wang & Hoey 2017 (lineage W): threshold 0.75, unnormalised
+//                posterior, belief update weighted by the prior, repairs only
+//                above a 0.7 score, sensors below 0.8 reported as bad.
+// Defects of the research code that the port fixes unconditionally (no switch,
+// they do not change the published numbers): the part-1 indexing bug (B1),
+// shared task networks under repair (B4), division by zero with nothing
+// pending (B10), process exit on a bad sensor (B9, reported instead).
+#pragma once
+
+#include <optional>
+
+namespace d4gr {
+
+enum class Initialisation {
+  goal_prior,  // each goal 1/G, split over its start steps (W, B, F)
+  uniform,     // every distinct start step alike (P)
+};
+
+struct RecognitionConfig {
+  double wrong_step_threshold = 0.76;   // otherHappen above this: a wrong step
+  double delete_trigger = 0.001;        // explanations at or below are pruned
+  double nothing_probability = 1e-5;    // epsilon of "nothing happened" in the world update
+  double cond_satisfy = 1.0;            // transition probability when a step applies
+  double cond_not_satisfy = 0.0;        // ... when it does not
+  Initialisation initialisation = Initialisation::goal_prior;
+  bool normalise_posterior = true;      // F/B normalise the step posterior; W does not
+  bool world_update_from_prior = false; // W weights the world update by the prior
+  std::optional<double> repair_threshold;  // W applies a repair only above 0.7
+  double bad_sensor_below = 0.5;        // reliability below this: a bad sensor
+  bool ignore_half_reliability = false; // W: 0.5 marks a missing sensor, never bad
+  double likelihood_fallback = 0.001;   // LR when H + N = 0 (the delete trigger in F)
+
+  static RecognitionConfig paper() { return {}; }
+  static RecognitionConfig wang2017() {
+    RecognitionConfig c;
+    c.wrong_step_threshold = 0.75;
+    c.normalise_posterior = false;
+    c.world_update_from_prior = true;
+    c.repair_threshold = 0.7;
+    c.bad_sensor_below = 0.8;
+    c.ignore_half_reliability = true;
+    return c;
+  }
+};
+
+}  // namespace d4gr
