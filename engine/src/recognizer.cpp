@@ -734,6 +734,38 @@ void Recognizer::finish_step() {
   summary_.bad_sensors = bad_sensors_;
 }
 
+Recognizer Recognizer::sampled(Rng& rng, int count) const {
+  Recognizer out(*this, std::vector<Explanation>{});
+  std::vector<double> weights;
+  weights.reserve(explanations_.size());
+  for (const auto& e : explanations_) weights.push_back(e.probability);
+  for (int k = 0; k < count; ++k) {
+    const int i = rng.weighted(weights);
+    if (i < 0) break;
+    out.explanations_.push_back(explanations_[idx(i)]);
+    weights[idx(i)] = 0.0;
+  }
+  double total = 0.0;
+  for (const auto& e : out.explanations_) total += e.probability;
+  for (auto& e : out.explanations_) {
+    e.probability = total > 0.0 ? e.probability / total : 0.0;
+    reset_pending_weights(e);
+  }
+  return out;
+}
+
+Recognizer::Recognizer(const Recognizer& other, std::vector<Explanation> explanations)
+    : domain_(other.domain_),
+      config_(other.config_),
+      nominal_reliability_(other.nominal_reliability_),
+      marginals_(other.marginals_),
+      readings_(other.readings_),
+      reliability_(other.reliability_),
+      explanations_(std::move(explanations)),
+      summary_(other.summary_),
+      wrong_step_handled_(other.wrong_step_handled_),
+      bad_sensors_(other.bad_sensors_) {}
+
 std::vector<double> Recognizer::expected_next_steps() const {
   std::vector<double> out(domain_->steps.size(), 0.0);
   double total = 0.0;

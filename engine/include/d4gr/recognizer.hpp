@@ -18,6 +18,7 @@
 
 #include "d4gr/config.hpp"
 #include "d4gr/domain.hpp"
+#include "d4gr/rng.hpp"
 #include "d4gr/task_tree.hpp"
 
 namespace d4gr {
@@ -85,6 +86,9 @@ class Recognizer {
   }
 
   const std::vector<Explanation>& explanations() const { return explanations_; }
+  // A copy holding at most `count` explanations drawn in proportion to their
+  // probability (without replacement), renormalised: a planner's sampled state.
+  Recognizer sampled(Rng& rng, int count) const;
   const StepSummary& summary() const { return summary_; }
 
   // World belief and sensors.
@@ -107,6 +111,7 @@ class Recognizer {
     TaskNetPtr net;
   };
 
+  Recognizer(const Recognizer& other, std::vector<Explanation> explanations);
   void initialise();
   double likelihood_ratio(StepId s) const;
   std::vector<double> branch_probabilities(MethodId m) const;

@@ -1,0 +1,42 @@
+// The simulated world of the experiments (algorithm.md §3): it executes a
+// scenario's true steps on the real world state and senses them noisily.
+// Noise is a missed update: each effect's sensor reports the new value with
+// its reliability r and otherwise keeps its previous reading and reports
+// nothing. Sensors of attributes a step does not touch never change.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "d4gr/dialogue.hpp"
+#include "d4gr/domain.hpp"
+#include "d4gr/recognizer.hpp"
+#include "d4gr/rng.hpp"
+
+namespace d4gr {
+
+class World {
+ public:
+  World(std::shared_ptr<const Domain> domain, double reliability, std::uint64_t seed);
+
+  // Executes `step` on the real state; returns the readings the sensors report.
+  std::vector<SensorReading> execute(StepId step);
+
+  ValueId value(AttributeId a) const { return state_[static_cast<std::size_t>(a)]; }
+  ValueId reading(AttributeId a) const { return readings_[static_cast<std::size_t>(a)]; }
+  double reliability(AttributeId a) const;
+
+ private:
+  std::shared_ptr<const Domain> domain_;
+  double reliability_;
+  Rng rng_;
+  std::vector<ValueId> state_;
+  std::vector<ValueId> readings_;
+};
+
+// Simulated person's answer to "Did you just <asked>?": truthful, flipped
+// with probability `error_rate`.
+Answer simulated_answer(StepId asked, StepId true_step, double error_rate, Rng& rng);
+
+}  // namespace d4gr

@@ -1,0 +1,213 @@
+#include "d4gr/planner.hpp"
+
+#include <algorithm>
+#include <numeric>
+
+#include "d4gr/pouct.hpp"
+
+namespace d4gr {
+
+namespace {
+
+std::size_t idx(std::int32_t i) { return static_cast<std::size_t>(i); }
+
+bool pending_has(const Explanation& e, StepId s) {
+  return std::any_of(e.pending.begin(), e.pending.end(), [&](const PendingStep& p) { return p.step == s; });
+}
+bool pending_has_other(const Explanation& e, StepId s) {
+  return std::any_of(e.pending.begin(), e.pending.end(), [&](const PendingStep& p) { return p.step != s; });
+}
+
+}  // namespace
+
+std::vector<StepId> ranked_questions(const StepInference& inference, int max_questions) {
+  std::vector<std::size_t> order(inference.candidates.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return inference.prior[a] > inference.prior[b]; });
+  std::vector<StepId> out;
+  for (auto i : order) {
+    if (static_cast<int>(out.size()) >= max_questions) break;
+    out.push_back(inference.candidates[i]);
+  }
+  return out;
+}
+
+void complete_step(Recognizer& belief, const StepInference& inference, std::optional<Answer> answer, StepId asked,
+                   const AnswerModel& model) {
+  if (!answer || *answer == Answer::unclear) {
+    belief.complete(inference);
+    return;
+  }
+  Answer used = *answer;
+  if (model.flip_when_wrong_step && inference.wrong_step_suspected) used = used == Answer::yes ? Answer::no : Answer::yes;
+  // §4.4: explanations consistent with the answer keep more of their mass.
+  belief.scale_explanations([&](const Explanation& e) {
+    if (e.pending.empty()) return 1.0;
+    const bool consistent = used == Answer::yes ? pending_has(e, asked) : pending_has_other(e, asked);
+    return consistent ? model.consistent : model.inconsistent;
+  });
+  if (!inference.wrong_step_suspected) {
+    belief.complete(inference);
+    return;
+  }
+  if (*answer == Answer::no) {
+    belief.complete_as_wrong_step(inference);
+    return;
+  }
+  // "Yes" although the sensors disagreed: take the person's word that `asked`
+  // happened, fold its effects into the readings and infer the step again.
+  const Domain& d = belief.domain();
+  std::vector<SensorReading> merged = inference.notification;
+  for (const auto& e : d.steps[idx(asked)].effect) {
+    auto it = std::find_if(merged.begin(), merged.end(), [&](const SensorReading& r) { return r.attribute == e.attribute; });
+    if (it != merged.end()) it->value = e.value;
+    else merged.push_back({e.attribute, e.value});
+  }
+  const StepInference again = belief.infer(merged);
+  if (again.wrong_step_suspected) belief.complete_as_wrong_step(again);
+  else belief.complete(again);
+}
+
+namespace {
+
+struct D4grState {
+  Recognizer belief;
+  StepInference inference;
+  std::vector<ValueId> world;
+  StepId true_step = -1;  // -1: a step outside the belief
+  bool expected = true;
+};
+
+class D4grModel {
+ public:
+  using State = D4grState;
+
+  D4grModel(const Recognizer& root, const StepInference& inference, const PlannerConfig& config, const RewardTable& reward,
+            const AnswerModel& answers)
+      : root_(root), inference_(inference), config_(config), reward_(reward), answers_(answers) {
+    questions_ = ranked_questions(inference, config.max_questions);
+    double sum = 0.0;
+    for (double p : inference.prior) sum += p;
+    prior_share_.assign(inference.prior.begin(), inference.prior.end());
+    if (sum > 0.0)
+      for (auto& p : prior_share_) p /= sum;
+    double post = 0.0;
+    for (double p : inference.posterior) post += p;
+    posterior_share_.assign(inference.posterior.begin(), inference.posterior.end());
+    if (post > 0.0)
+      for (auto& p : posterior_share_) p /= post;
+  }
+
+  const std::vector<StepId>& questions() const { return questions_; }
+  int action_count() const { return 1 + static_cast<int>(questions_.size()); }
+
+  State sample_root(Rng& rng) const {
+    State s{root_.sampled(rng, config_.belief_explanations), inference_, {}, -1, true};
+    // Which step did the person just take? Explained by the sensors with mass
+    // 1 - otherHappen; otherwise an expected step whose sensors missed, or a mistake.
+    const double other = std::clamp(inference_.other_happen, 0.0, 1.0);
+    if (rng.uniform() < other) {
+      if (rng.uniform() < config_.mistake_share) {
+        s.expected = false;
+      } else {
+        const int i = rng.weighted(prior_share_);
+        if (i >= 0) s.true_step = inference_.candidates[idx(i)];
+        else s.expected = false;
+      }
+    } else {
+      const int i = rng.weighted(posterior_share_);
+      if (i >= 0) s.true_step = inference_.candidates[idx(i)];
+      else s.expected = false;
+    }
+    const Domain& d = root_.domain();
+    s.world.resize(d.attributes.size());
+    for (std::size_t a = 0; a < d.attributes.size(); ++a) {
+      const int v = rng.weighted(root_.marginal(static_cast<AttributeId>(a)));
+      s.world[a] = v < 0 ? 0 : v;
+    }
+    if (s.true_step >= 0)
+      for (const auto& e : d.steps[idx(s.true_step)].effect) s.world[idx(e.attribute)] = e.value;
+    return s;
+  }
+
+  Outcome step(State& s, int action, Rng& rng) const {
+    const Domain& d = root_.domain();
+    StepId asked = -1;
+    if (action > 0) {
+      const auto ranked = ranked_questions(s.inference, config_.max_questions);
+      if (idx(action - 1) < ranked.size()) asked = ranked[idx(action - 1)];
+    }
+    const bool wrong = !s.expected || s.inference.wrong_step_suspected;
+    Outcome out;
+    out.reward = reward_.reward(wrong, action > 0, asked >= 0 && asked == s.true_step);
+    std::optional<Answer> answer;
+    if (action > 0) {
+      const double p_yes = (asked >= 0 && asked == s.true_step) ? config_.answer_accuracy : 1.0 - config_.answer_accuracy;
+      answer = rng.uniform() < p_yes ? Answer::yes : Answer::no;
+      out.observation = *answer == Answer::yes ? 1 : 2;
+    }
+    complete_step(s.belief, s.inference, answer, asked, answers_);
+
+    // The person's next step: from the belief's expectations, or a mistake.
+    const auto expected = s.belief.expected_next_steps();
+    const bool any = std::any_of(expected.begin(), expected.end(), [](double p) { return p > 0.0; });
+    StepId next;
+    if (!any || rng.uniform() < config_.mistake_probability) {
+      next = static_cast<StepId>(rng.below(d.steps.size()));
+      s.expected = expected[idx(next)] > 0.0;
+    } else {
+      next = rng.weighted(expected);
+      s.expected = true;
+    }
+    std::vector<SensorReading> readings;
+    for (const auto& e : d.steps[idx(next)].effect) {
+      s.world[idx(e.attribute)] = e.value;
+      const double r = s.belief.reliability(e.attribute);
+      if (r >= 0.0 && rng.uniform() < r) readings.push_back({e.attribute, e.value});
+    }
+    s.inference = s.belief.infer(readings);
+    s.true_step = next;
+    return out;
+  }
+
+  int rollout_action(const State& s, Rng&) const { return s.inference.wrong_step_suspected ? 1 : 0; }
+
+ private:
+  const Recognizer& root_;
+  const StepInference& inference_;
+  const PlannerConfig& config_;
+  const RewardTable& reward_;
+  const AnswerModel& answers_;
+  std::vector<StepId> questions_;
+  std::vector<double> prior_share_;
+  std::vector<double> posterior_share_;
+};
+
+}  // namespace
+
+PlanResult plan_d4gr(const Recognizer& belief, const StepInference& inference, const PlannerConfig& config,
+                     const RewardTable& reward, const AnswerModel& answers, Rng& rng) {
+  PlanResult result;
+  const D4grModel model(belief, inference, config, reward, answers);
+  if (model.questions().empty() || config.simulations <= 0) return result;  // nothing to ask about: wait
+  PouctConfig pc;
+  pc.simulations = config.simulations;
+  pc.time_budget_ms = config.time_budget_ms;
+  pc.max_depth = config.max_depth;
+  pc.exploration = config.exploration;
+  pc.discount = config.discount;
+  Pouct<D4grModel> pouct(model, pc);
+  const int action = pouct.plan(rng);
+  result.action_values = pouct.root_values();
+  result.action_visits = pouct.root_visits();
+  result.simulations = pouct.simulations_run();
+  if (action > 0) {
+    const StepId s = model.questions()[idx(action - 1)];
+    result.decision.kind = DecisionKind::ask;
+    result.decision.question = Question{s, question_text(belief.domain(), s)};
+  }
+  return result;
+}
+
+}  // namespace d4gr
