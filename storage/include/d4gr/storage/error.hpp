@@ -1,0 +1,86 @@
+// d4gr/storage/error.hpp — how the storage room reports failure.
+//
+// The room: SQLite-backed durable storage for d4gr (sessions, the append-only
+// dialogue history, hashed tokens). Inside the room every SQLite failure becomes a
+// StorageError exception carrying the SQLite extended result code and message. At the
+// public boundary (Store) expected outcomes are values: writes return a Status whose
+// errc says what happened (duplicate id, unknown session, wrong sequence number, queue
+// full ...), reads return std::optional / std::vector. A read throws StorageError only
+// when SQLite itself fails (I/O error, corruption), which no caller can fix by retrying.
+//
+// errc is a std::error_code enum, so a Status converts to std::error_code for callers
+// that already speak that language (e.g. Asio completion handlers).
+#pragma once
+
+#include <iosfwd>
+#include <stdexcept>
+#include <string>
+#include <system_error>
+
+namespace d4gr::storage {
+
+// Outcome codes. The comment says how the server is expected to map each one.
+enum class errc {
+  ok = 0,
+  busy,              // write queue full or database locked: retry later (HTTP 503)
+  stopped,           // the store is stopping and accepts no more writes (503)
+  not_found,         // unknown session or token (404)
+  already_exists,    // duplicate session id, token id or token hash (409)
+  session_ended,     // the session is ended; its history is closed (409)
+  bad_sequence,      // seq numbers not exactly last_seq+1, +2, ... (a caller bug: 500)
+  invalid_argument,  // a malformed record (empty id, bad hash, wrong user count) (400)
+  schema_too_new,    // the database was written by a newer d4gr; refused
+  io_error,          // any other SQLite failure (500)
+};
+
+const std::error_category& storage_category() noexcept;
+std::error_code make_error_code(errc e) noexcept;
+// Stable lower-case name of the code, e.g. "bad_sequence".
+const char* to_string(errc e) noexcept;
+std::ostream& operator<<(std::ostream& os, errc e);
+
+// Maps an SQLite (extended) result code to the closest errc.
+errc errc_from_sqlite(int sqlite_code) noexcept;
+
+// The result of one storage operation: a code plus a human-readable message that
+// names the offending value ("expected seq 4, got 6"). Default-constructed = success.
+class Status {
+ public:
+  Status() noexcept = default;
+  Status(errc code, std::string message = {});  // NOLINT: implicit from errc is intended
+
+  bool ok() const noexcept { return code_ == errc::ok; }
+  errc code() const noexcept { return code_; }
+  const std::string& message() const noexcept { return message_; }
+  std::error_code error_code() const noexcept { return make_error_code(code_); }
+  // "bad_sequence: expected seq 4, got 6" (or "ok").
+  std::string to_string() const;
+
+  friend bool operator==(const Status& s, errc e) noexcept { return s.code_ == e; }
+
+ private:
+  errc code_ = errc::ok;
+  std::string message_;
+};
+
+std::ostream& operator<<(std::ostream& os, const Status& s);
+
+// Thrown inside the storage room (and by Store::open and by reads on I/O failure).
+class StorageError : public std::runtime_error {
+ public:
+  StorageError(errc code, int sqlite_code, const std::string& message);
+
+  errc code() const noexcept { return code_; }
+  // The SQLite extended result code, or 0 when the error did not come from SQLite.
+  int sqlite_code() const noexcept { return sqlite_code_; }
+  Status to_status() const { return Status{code_, what()}; }
+
+ private:
+  errc code_;
+  int sqlite_code_;
+};
+
+}  // namespace d4gr::storage
+
+template <>
+struct std::is_error_code_enum<d4gr::storage::errc> : std::true_type {};

@@ -1,0 +1,38 @@
+// d4gr/storage/schema.hpp — the database schema and its versioned migrations.
+//
+// `PRAGMA user_version` holds the schema version; the `schema_migrations` table keeps a
+// readable record (version, name) of each migration applied. Migrations are an ordered
+// list; migrate() applies every one above the current version inside ONE write
+// transaction (BEGIN IMMEDIATE, so two processes opening the same file cannot both
+// migrate), and is a no-op on an up-to-date database. A database whose version is newer
+// than this build knows is refused (errc::schema_too_new): an old binary must not write
+// into a layout it does not understand.
+//
+// To change the schema, append a Migration with the next version; never edit a
+// released one.
+#pragma once
+
+#include <span>
+#include <string_view>
+
+#include "d4gr/storage/sqlite.hpp"
+
+namespace d4gr::storage {
+
+struct Migration {
+  int version;
+  std::string_view name;
+  std::string_view sql;  // one or more statements
+};
+
+std::span<const Migration> migrations() noexcept;
+int latest_schema_version() noexcept;
+
+// The database's PRAGMA user_version (0 for a fresh file).
+int schema_version(Database& db);
+
+// Brings `db` to latest_schema_version(). Throws StorageError (schema_too_new when the
+// file is newer than this build). Returns the number of migrations applied.
+int migrate(Database& db);
+
+}  // namespace d4gr::storage

@@ -1,0 +1,144 @@
+// d4gr/storage/writer.hpp — the single writer with group commit.
+//
+// Used by Store; the rest of d4gr calls Store::append. One Writer owns the one write
+// connection and one thread. Callers enqueue AppendRequests (a batch of events for one
+// session) into a bounded queue and return at once; the writer thread takes everything
+// queued (up to max_batch requests) and applies it in ONE transaction:
+//
+//   BEGIN IMMEDIATE
+//     SAVEPOINT request; check + insert request 1; RELEASE (or ROLLBACK TO on failure)
+//     SAVEPOINT request; check + insert request 2; RELEASE ...
+//   COMMIT                       -- with synchronous=FULL: durable once this returns
+//   callback(status) for each request, in queue order, on the writer thread
+//
+// So N concurrent sessions cost one fsync per group, not one per append, and a request
+// that fails its checks (wrong seq, unknown or ended session) is rolled back alone
+// without poisoning the others. If BEGIN or COMMIT itself fails, the group is retried
+// one request per transaction, so only the requests that really cannot be written fail.
+//
+// A full queue makes append() return errc::busy immediately: the caller's thread never
+// blocks on storage (the server answers 503). Callbacks run on the writer thread and
+// must be short (post to a strand); an exception thrown by a callback is swallowed.
+// Never call append_sync from a callback (it would wait for itself; it is refused).
+#pragma once
+
+#include <array>
+#include <chrono>
+#include <condition_variable>
+#include <cstddef>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "d4gr/storage/error.hpp"
+#include "d4gr/storage/records.hpp"
+#include "d4gr/storage/sqlite.hpp"
+
+namespace d4gr::storage {
+
+// Events for one session, plus the session-row update that goes with them. The writer
+// sets sessions.last_seq to the last event's seq in the same transaction.
+struct AppendRequest {
+  std::string session_id;
+  // seq must be exactly last_seq+1, last_seq+2, ... (assigned by the caller, who owns
+  // the session); anything else fails the whole request with errc::bad_sequence.
+  std::vector<EventRecord> events;
+  // When set, the session is also ended (status 'ended', ended_at_ms) after the events,
+  // atomically with them.
+  std::optional<std::int64_t> end_at_ms;
+};
+
+// Called exactly once, on the writer thread, after the request's transaction committed
+// (status ok: the events are durable) or after it failed (status says why).
+using AppendCallback = std::function<void(const Status&)>;
+
+// Latency of group transactions (BEGIN IMMEDIATE through durable COMMIT), in fixed
+// buckets ready for a Prometheus histogram.
+struct LatencyHistogram {
+  static constexpr std::array<double, 11> bounds_ms{0.5, 1, 2, 5, 10, 25, 50, 100, 250, 500, 1000};
+  // cumulative[i] = observations <= bounds_ms[i]; cumulative.back() = all (the +Inf bucket).
+  std::array<std::uint64_t, bounds_ms.size() + 1> cumulative{};
+  std::uint64_t count = 0;
+  double sum_ms = 0.0;
+
+  void observe(double ms) noexcept;
+};
+
+struct WriterStats {
+  LatencyHistogram commit_latency;
+  std::uint64_t transactions = 0;         // committed write transactions
+  std::uint64_t failed_transactions = 0;  // BEGIN/COMMIT failures (then retried singly)
+  std::uint64_t requests_committed = 0;
+  std::uint64_t requests_failed = 0;
+  std::uint64_t events_committed = 0;
+  std::uint64_t rejected_busy = 0;  // append() calls refused because the queue was full
+  std::size_t queue_depth = 0;
+  std::size_t queue_capacity = 0;
+};
+
+struct WriterOptions {
+  std::size_t queue_capacity = 4096;  // requests waiting; beyond this append() is busy
+  std::size_t max_batch = 512;        // requests per group transaction (1 = no grouping)
+};
+
+class Writer {
+ public:
+  // Takes the (configured, migrated) write connection and starts the writer thread.
+  Writer(Database db, WriterOptions options);
+  ~Writer();  // stop()
+  Writer(const Writer&) = delete;
+  Writer& operator=(const Writer&) = delete;
+
+  // Enqueues; returns ok when accepted (the callback will run exactly once), otherwise
+  // busy / stopped / bad_sequence / invalid_argument, and the callback never runs.
+  Status append(AppendRequest request, AppendCallback on_done);
+  // append() and wait until the request is durable or failed.
+  Status append_sync(AppendRequest request);
+
+  // Drains the queue (everything accepted is committed and called back), then joins
+  // the thread. Idempotent. Later append() calls return errc::stopped.
+  void stop();
+
+  WriterStats stats() const;
+
+  // Runs `f(Database&)` on the write connection on the calling thread, serialised with
+  // the group transactions (for the rare synchronous writes: sessions, tokens).
+  template <class F>
+  decltype(auto) exclusive(F&& f) {
+    std::lock_guard lock(db_mutex_);
+    return std::forward<F>(f)(db_);
+  }
+
+ private:
+  struct Pending {
+    AppendRequest request;
+    AppendCallback on_done;
+    Status status;
+  };
+
+  void run();
+  void commit_group(std::vector<Pending>& group);
+  Status apply_in_savepoint(const AppendRequest& request);
+  Status apply(const AppendRequest& request);
+
+  WriterOptions options_;
+
+  mutable std::mutex db_mutex_;  // guards db_
+  Database db_;
+
+  mutable std::mutex queue_mutex_;  // guards queue_, stopping_, stats_
+  std::condition_variable queue_cv_;
+  std::deque<Pending> queue_;
+  bool stopping_ = false;
+  WriterStats stats_;
+
+  std::thread thread_;  // starts after everything above is constructed
+  std::thread::id thread_id_;  // set once in the constructor; read by append_sync
+};
+
+}  // namespace d4gr::storage

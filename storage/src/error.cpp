@@ -1,0 +1,90 @@
+#include "d4gr/storage/error.hpp"
+
+#include <sqlite3.h>
+
+#include <ostream>
+
+namespace d4gr::storage {
+
+namespace {
+
+class storage_category_impl final : public std::error_category {
+ public:
+  const char* name() const noexcept override { return "d4gr.storage"; }
+  std::string message(int ev) const override { return to_string(static_cast<errc>(ev)); }
+};
+
+}  // namespace
+
+const std::error_category& storage_category() noexcept {
+  static const storage_category_impl category;  // immutable, so not a mutable global
+  return category;
+}
+
+std::error_code make_error_code(errc e) noexcept {
+  return {static_cast<int>(e), storage_category()};
+}
+
+const char* to_string(errc e) noexcept {
+  switch (e) {
+    case errc::ok: return "ok";
+    case errc::busy: return "busy";
+    case errc::stopped: return "stopped";
+    case errc::not_found: return "not_found";
+    case errc::already_exists: return "already_exists";
+    case errc::session_ended: return "session_ended";
+    case errc::bad_sequence: return "bad_sequence";
+    case errc::invalid_argument: return "invalid_argument";
+    case errc::schema_too_new: return "schema_too_new";
+    case errc::io_error: return "io_error";
+  }
+  return "unknown";
+}
+
+std::ostream& operator<<(std::ostream& os, errc e) { return os << to_string(e); }
+
+errc errc_from_sqlite(int sqlite_code) noexcept {
+  switch (sqlite_code) {
+    case SQLITE_OK:
+    case SQLITE_DONE:
+    case SQLITE_ROW:
+      return errc::ok;
+    case SQLITE_CONSTRAINT_PRIMARYKEY:
+    case SQLITE_CONSTRAINT_UNIQUE:
+      return errc::already_exists;
+    case SQLITE_CONSTRAINT_FOREIGNKEY:
+      return errc::not_found;
+    default:
+      break;
+  }
+  switch (sqlite_code & 0xff) {  // primary result code
+    case SQLITE_BUSY:
+    case SQLITE_LOCKED:
+      return errc::busy;
+    case SQLITE_CONSTRAINT:
+    case SQLITE_MISMATCH:
+    case SQLITE_RANGE:
+    case SQLITE_TOOBIG:
+      return errc::invalid_argument;
+    default:
+      return errc::io_error;
+  }
+}
+
+Status::Status(errc code, std::string message) : code_(code), message_(std::move(message)) {}
+
+std::string Status::to_string() const {
+  std::string out = storage::to_string(code_);
+  if (!message_.empty()) {
+    out += ": ";
+    out += message_;
+  }
+  return out;
+}
+
+std::ostream& operator<<(std::ostream& os, const Status& s) { return os << s.to_string(); }
+
+StorageError::StorageError(errc code, int sqlite_code, const std::string& message)
+    : std::runtime_error(message), code_(code), sqlite_code_(sqlite_code) {}
+
+}  // namespace d4gr::storage
