@@ -1,0 +1,60 @@
+// The paper's evaluation (algorithm.md §6): run a policy through a scenario in
+// the seeded simulator, trial after trial, and score every step.
+//
+// Per step t, after the step (and any question and answer) is processed:
+//   goal correct  <=> the top-1 goal (argmax of the goal masses, ties in domain
+//                     order) is one of the scenario's acceptable goals; steps
+//                     whose acceptable set is empty (undetermined) are not scored;
+//   plan correct  <=> the predicted next step (argmax of the next-step masses;
+//                     when they are all zero, the belief's expected steps) is
+//                     one of the acceptable next steps; an empty set (the end)
+//                     accepts anything.
+// Reward is the RewardTable of the decision against the truth (Σ γ^t r_t).
+// The world's noise depends only on (seed, case, reliability, trial), so every
+// policy sees the same sensor misses, as in the paper's code.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "d4gr/scenario.hpp"
+#include "d4gr/session.hpp"
+
+namespace d4gr {
+
+struct CaseResult {
+  std::string domain;
+  PolicyKind policy = PolicyKind::htn;
+  double reliability = 0.0;
+  Category category = Category::single_goal_correct_steps;
+  int case_number = 0;
+  int trials = 0;
+  int steps = 0;                    // steps per trial
+  double goal_accuracy = 0.0;       // over scored steps of all trials
+  double plan_accuracy = 0.0;
+  double question_frequency = 0.0;  // questions / steps
+  double cumulative_reward = 0.0;   // mean over trials of Σ γ^t r_t
+  double runtime_ms_per_step = 0.0;
+};
+
+struct EvalSettings {
+  SessionConfig session;            // policy is overridden per run
+  int trials = 20;
+  std::uint64_t seed = 1;
+  double answer_error_rate = 0.0;   // the simulated person's mistakes when answering
+  double discount = 0.95;           // for the cumulative reward
+};
+
+// Milliseconds from some fixed origin; passed in so the engine reads no clock.
+using Clock = std::function<double()>;
+
+CaseResult evaluate_case(const std::shared_ptr<const Domain>& domain, const Scenario& scenario, PolicyKind policy,
+                         double reliability, const EvalSettings& settings, const Clock& clock);
+
+// Seed of trial `trial` of (case, reliability): identical for every policy.
+std::uint64_t trial_seed(std::uint64_t seed, int case_number, double reliability, int trial);
+
+}  // namespace d4gr

@@ -1,0 +1,92 @@
+#include "d4gr/evaluation.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "d4gr/simulator.hpp"
+
+namespace d4gr {
+
+namespace {
+
+std::uint64_t mix(std::uint64_t h, std::uint64_t v) {
+  h ^= v + 0x9e3779b97f4a7c15ULL + (h << 6) + (h >> 2);
+  return h * 0xff51afd7ed558ccdULL;
+}
+
+bool contains(const std::vector<std::int32_t>& v, std::int32_t x) { return std::find(v.begin(), v.end(), x) != v.end(); }
+
+StepId predicted_next(const Recognizer& belief) {
+  const StepId s = belief.summary().predicted_next_step();
+  if (s >= 0) return s;
+  const auto expected = belief.expected_next_steps();
+  const auto it = std::max_element(expected.begin(), expected.end());
+  return (it == expected.end() || *it <= 0.0) ? -1 : static_cast<StepId>(it - expected.begin());
+}
+
+}  // namespace
+
+std::uint64_t trial_seed(std::uint64_t seed, int case_number, double reliability, int trial) {
+  std::uint64_t h = mix(seed, static_cast<std::uint64_t>(case_number));
+  h = mix(h, static_cast<std::uint64_t>(std::llround(reliability * 1e6)));
+  return mix(h, static_cast<std::uint64_t>(trial));
+}
+
+CaseResult evaluate_case(const std::shared_ptr<const Domain>& domain, const Scenario& scenario, PolicyKind policy,
+                         double reliability, const EvalSettings& settings, const Clock& clock) {
+  CaseResult out;
+  out.domain = domain->name;
+  out.policy = policy;
+  out.reliability = reliability;
+  out.category = scenario.category;
+  out.case_number = scenario.case_number;
+  out.trials = settings.trials;
+  out.steps = static_cast<int>(scenario.steps.size());
+
+  long goal_scored = 0, goal_correct = 0, plan_scored = 0, plan_correct = 0, questions = 0, steps = 0;
+  double reward_total = 0.0, time_total = 0.0;
+  for (int trial = 1; trial <= settings.trials; ++trial) {
+    const std::uint64_t seed = trial_seed(settings.seed, scenario.case_number, reliability, trial);
+    SessionConfig config = settings.session;
+    config.policy = policy;
+    config.sensor_reliability = reliability;
+    Session session(domain, config, seed);
+    World world(domain, reliability, seed ^ 0x5bd1e995ULL);
+    Rng person(seed ^ 0xc2b2ae35ULL);
+    double discount = 1.0, trial_reward = 0.0;
+    for (const auto& truth : scenario.steps) {
+      const auto readings = world.execute(truth.step);
+      const Oracle oracle{truth.step, session.belief().expected_next_steps()[static_cast<std::size_t>(truth.step)] > 0.0};
+      const double start = clock();
+      const StepOutcome step = session.observe(readings, std::nullopt, oracle);
+      if (step.decision.kind == DecisionKind::ask && step.decision.question) {
+        ++questions;
+        session.answer(simulated_answer(step.decision.question->step, truth.step, settings.answer_error_rate, person));
+        if (session.open_question())  // an unclear answer re-asks; the simulated person never is unclear
+          session.answer(simulated_answer(session.open_question()->step, truth.step, settings.answer_error_rate, person));
+      }
+      time_total += clock() - start;
+      trial_reward += discount * step.reward;
+      discount *= settings.discount;
+      ++steps;
+
+      const auto& summary = session.belief().summary();
+      if (!truth.goals.empty()) {
+        ++goal_scored;
+        const int g = summary.top_goal();
+        if (g >= 0 && contains(truth.goals, domain->goals[static_cast<std::size_t>(g)])) ++goal_correct;
+      }
+      ++plan_scored;
+      if (truth.next.empty() || contains(truth.next, predicted_next(session.belief()))) ++plan_correct;
+    }
+    reward_total += trial_reward;
+  }
+  out.goal_accuracy = goal_scored > 0 ? static_cast<double>(goal_correct) / static_cast<double>(goal_scored) : 1.0;
+  out.plan_accuracy = plan_scored > 0 ? static_cast<double>(plan_correct) / static_cast<double>(plan_scored) : 1.0;
+  out.question_frequency = steps > 0 ? static_cast<double>(questions) / static_cast<double>(steps) : 0.0;
+  out.cumulative_reward = settings.trials > 0 ? reward_total / settings.trials : 0.0;
+  out.runtime_ms_per_step = steps > 0 ? time_total / static_cast<double>(steps) : 0.0;
+  return out;
+}
+
+}  // namespace d4gr

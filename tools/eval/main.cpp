@@ -1,0 +1,221 @@
+// d4gr-eval: the paper's experiments in the seeded simulator.
+//
+//   d4gr-eval --domain kitchen|blocks[,..] --policy htn[,d4gr,always_ask,greedy]
+//             --reliability 0.8,0.9,0.95,0.99 --trials N --seed S [--case K]
+//             [--format table|csv|json] [--out DIR] [--plot DIR]
+//             [--simulations N] [--sweep-simulations 6,50,200,1000]
+//
+// The same seed gives byte-identical output except for the runtime columns.
+// Exit codes: 0 ok, 2 bad arguments (unknown domain, case or policy, or a
+// reliability outside (0.5, 1]).
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "d4gr/api/domain_json.hpp"
+#include "d4gr/evaluation.hpp"
+#include "report.hpp"
+
+#ifndef D4GR_DEFAULT_DOMAINS
+#define D4GR_DEFAULT_DOMAINS "domains"
+#endif
+
+namespace {
+
+using namespace d4gr;
+namespace fs = std::filesystem;
+
+[[noreturn]] void usage_error(const std::string& message) {
+  std::cerr << "d4gr-eval: " << message << "\n"
+            << "usage: d4gr-eval --domain kitchen|blocks --policy htn,d4gr,always_ask,greedy\n"
+            << "                 --reliability 0.8,0.9,0.95,0.99 --trials N --seed S [--case K]\n"
+            << "                 [--format table|csv|json] [--out DIR] [--plot DIR] [--domains DIR]\n"
+            << "                 [--simulations N] [--sweep-simulations 6,50,200,1000]\n";
+  std::exit(2);
+}
+
+std::vector<std::string> split(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ','))
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+double parse_number(const std::string& s, const std::string& flag) {
+  try {
+    std::size_t used = 0;
+    const double v = std::stod(s, &used);
+    if (used != s.size()) throw std::invalid_argument(s);
+    return v;
+  } catch (const std::exception&) {
+    usage_error(flag + " expects a number, got \"" + s + "\"");
+  }
+}
+
+struct Options {
+  std::vector<std::string> domains{"kitchen"};
+  std::vector<PolicyKind> policies{PolicyKind::htn};
+  std::vector<double> reliabilities{0.8, 0.9, 0.95, 0.99};
+  int trials = 20;
+  std::uint64_t seed = 1;
+  std::optional<int> case_number;
+  std::string format = "table";
+  std::optional<fs::path> out_dir, plot_dir;
+  fs::path domain_dir = D4GR_DEFAULT_DOMAINS;
+  std::optional<int> simulations;
+  std::vector<int> sweep;
+};
+
+Options parse(int argc, char** argv) {
+  Options o;
+  if (const char* env = std::getenv("D4GR_DOMAINS")) o.domain_dir = env;
+  for (int i = 1; i < argc; ++i) {
+    const std::string flag = argv[i];
+    auto value = [&]() -> std::string {
+      if (i + 1 >= argc) usage_error(flag + " needs a value");
+      return argv[++i];
+    };
+    if (flag == "--domain") o.domains = split(value());
+    else if (flag == "--policy") {
+      o.policies.clear();
+      for (const auto& p : split(value())) {
+        const auto kind = policy_from_string(p);
+        if (!kind) usage_error("unknown policy \"" + p + "\" (known: d4gr, htn, always_ask, greedy)");
+        o.policies.push_back(*kind);
+      }
+    } else if (flag == "--reliability") {
+      o.reliabilities.clear();
+      for (const auto& r : split(value())) {
+        const double v = parse_number(r, flag);
+        if (!(v > 0.5 && v <= 1.0)) usage_error("reliability " + r + " is outside (0.5, 1]");
+        o.reliabilities.push_back(v);
+      }
+    } else if (flag == "--trials") {
+      const double t = parse_number(value(), flag);
+      if (t < 1 || t != static_cast<int>(t)) usage_error("--trials must be a positive integer");
+      o.trials = static_cast<int>(t);
+    } else if (flag == "--seed") {
+      const std::string s = value();
+      try {
+        std::size_t used = 0;
+        o.seed = std::stoull(s, &used);
+        if (used != s.size()) throw std::invalid_argument(s);
+      } catch (const std::exception&) {
+        usage_error("--seed expects a non-negative integer");
+      }
+    } else if (flag == "--case") {
+      const double c = parse_number(value(), flag);
+      o.case_number = static_cast<int>(c);
+    } else if (flag == "--format") {
+      o.format = value();
+      if (o.format != "table" && o.format != "csv" && o.format != "json") usage_error("unknown format \"" + o.format + "\"");
+    } else if (flag == "--out") o.out_dir = value();
+    else if (flag == "--plot") o.plot_dir = value();
+    else if (flag == "--domains") o.domain_dir = value();
+    else if (flag == "--simulations") o.simulations = static_cast<int>(parse_number(value(), flag));
+    else if (flag == "--sweep-simulations") {
+      for (const auto& s : split(value())) o.sweep.push_back(static_cast<int>(parse_number(s, flag)));
+    } else if (flag == "--help" || flag == "-h") {
+      std::cout << "see the header of tools/eval/main.cpp or README.md\n";
+      std::exit(0);
+    } else usage_error("unknown option " + flag);
+  }
+  if (o.domains.empty() || o.policies.empty() || o.reliabilities.empty()) usage_error("empty list");
+  return o;
+}
+
+struct LoadedDomain {
+  std::shared_ptr<const Domain> domain;
+  std::vector<Scenario> scenarios;
+};
+
+LoadedDomain load(const Options& o, const std::string& name) {
+  const fs::path file = o.domain_dir / (name + ".json");
+  if (!fs::exists(file)) usage_error("unknown domain \"" + name + "\" (no " + file.string() + ")");
+  auto loaded = api::load_domain_file(file.string());
+  if (auto* err = std::get_if<api::LoadError>(&loaded)) {
+    std::cerr << "d4gr-eval: " << file.string() << ": " << err->summary() << "\n";
+    std::exit(2);
+  }
+  LoadedDomain out;
+  out.domain = std::get<std::shared_ptr<const Domain>>(loaded);
+  out.scenarios = api::load_scenario_dir((o.domain_dir / "scenarios" / name).string(), *out.domain);
+  if (o.case_number) {
+    std::vector<Scenario> one;
+    for (auto& s : out.scenarios)
+      if (s.case_number == *o.case_number) one.push_back(s);
+    if (one.empty()) usage_error("domain " + name + " has no case " + std::to_string(*o.case_number));
+    out.scenarios = std::move(one);
+  }
+  return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const Options o = parse(argc, argv);
+  std::vector<LoadedDomain> domains;
+  for (const auto& name : o.domains) domains.push_back(load(o, name));
+
+  const auto origin = std::chrono::steady_clock::now();
+  const Clock clock = [origin] {
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - origin).count();
+  };
+
+  EvalSettings settings;
+  settings.trials = o.trials;
+  settings.seed = o.seed;
+  if (o.simulations) settings.session.planner.simulations = *o.simulations;
+
+  if (!o.sweep.empty()) {
+    std::vector<eval::SweepRow> rows;
+    for (const auto& d : domains)
+      for (double r : o.reliabilities)
+        for (int sims : o.sweep) {
+          EvalSettings s = settings;
+          s.session.planner.simulations = sims;
+          std::vector<CaseResult> results;
+          for (const auto& sc : d.scenarios) results.push_back(evaluate_case(d.domain, sc, PolicyKind::d4gr, r, s, clock));
+          rows.push_back(eval::summarise_sweep(d.domain->name, r, sims, results));
+        }
+    std::cout << eval::sweep_table(rows);
+    return 0;
+  }
+
+  std::vector<CaseResult> results;
+  for (const auto& d : domains)
+    for (auto policy : o.policies)
+      for (double r : o.reliabilities)
+        for (const auto& sc : d.scenarios) results.push_back(evaluate_case(d.domain, sc, policy, r, settings, clock));
+
+  const eval::RunInfo info{o.seed, o.trials, settings.session.planner.simulations, settings.session.planner.max_depth};
+  std::string text;
+  if (o.format == "json") text = eval::to_json(results, info);
+  else if (o.format == "csv") text = eval::to_csv(results);
+  else text = eval::to_tables(results, info);
+  std::cout << text;
+
+  if (o.out_dir) {
+    fs::create_directories(*o.out_dir);
+    std::ofstream(*o.out_dir / "results.json") << eval::to_json(results, info);
+    std::ofstream(*o.out_dir / "results.csv") << eval::to_csv(results);
+    std::ofstream(*o.out_dir / "tables.md") << eval::to_tables(results, info);
+  }
+  if (o.plot_dir) {
+    const auto problem = eval::plot(results, *o.plot_dir);
+    if (!problem.empty()) {
+      std::cerr << "d4gr-eval: plot: " << problem << "\n";
+      return 1;
+    }
+  }
+  return 0;
+}
