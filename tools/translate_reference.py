@@ -781,12 +781,13 @@ class CaseLabels:
         before, after = self.states[t], self.states[t + 1]
         kind = self.trail[t][0]
         if kind == "wrong":
+            # a mistake: what the interrupted instance could be, judged before the mistake
             pre = self.tracker.premature_in(before, self.steps[t])
             ks = pre or [max((k for k, i in enumerate(before.insts) if i.done and not self.tracker.complete(i)),
                              key=lambda k: max(before.insts[k].done.values()), default=None)]
             ks = [k for k in ks if k is not None]
-            return self.order({after.insts[k].goal for k in ks} |
-                              {g for k in ks for g in self.alternatives(after, k)})
+            return self.order({before.insts[k].goal for k in ks} |
+                              {g for k in ks for g in self.alternatives(before, k)})
         ks = self.targets(t)
         if any(k >= len(before.insts) or not before.insts[k].done for k in ks):
             return []
@@ -824,7 +825,11 @@ class CaseLabels:
         if t == len(self.steps) - 1:
             return []
         before, st = self.states[t], self.states[t + 1]
-        allowed = set(self.goal_labels[t]) or set(self.m.goals)
+        # Goals whose plans may supply the prediction besides the true one: those the step's goal
+        # label allows; any goal when the label is undetermined or the step begins an instance.
+        begins = self.trail[t][0] == "ok" and any(
+            k >= len(before.insts) or not before.insts[k].done for k in self.targets(t))
+        allowed = set(self.m.goals) if begins else (set(self.goal_labels[t]) or set(self.m.goals))
         out = set()
         completed_now = []
         for k, inst in enumerate(st.insts):
@@ -1024,11 +1029,16 @@ def desired_goal_set(ids) -> list[str] | None:
     return [g for g in (W_, T_, C_) if g in out]
 
 
-def compare_desired(tag: str, case: int, labels: CaseLabels, desired, out: list[str]):
+def compare_desired(tag: str, case: int, labels: CaseLabels, desired, out: list[str], w_steps=None):
+    """Compares with a DesiredResult file (written for W's sequence: where F's sequence departs
+    from W's, only the common prefix is compared)."""
     if len(desired) != len(labels.steps):
         out.append(f"  {tag} Case{case}: {len(desired)} desired lines for {len(labels.steps)} steps")
         return
     for t, (dg, dn) in enumerate(desired):
+        if w_steps is not None and labels.steps[:t + 1] != w_steps[:t + 1]:
+            out.append(f"  {tag} Case{case} from step {t}: sequence differs from W's; not compared")
+            break
         ours_n, ours_g = labels.next[t], labels.goal_labels[t]
         if sorted(dn) != sorted(ours_n):
             out.append(f"  {tag} Case{case} step {t} {labels.steps[t]}: next desired {sorted(dn)} ours {ours_n}")
@@ -1085,6 +1095,9 @@ def main(argv=None) -> int:
         ability_person="person_1")
     # Compact the per-attribute notes of the blocks domain (26 identical sentences otherwise).
     bt.notes[:] = compact_blocks_notes(bt.notes)
+    bt.note("Goals are in method.json order (ROTE, TONE, CAPSTONE, TUNE, HAWK). The source's "
+            "test-case labels number them 1-5 as ROTE, TONE, TUNE, HAWK, CAPSTONE, which is also "
+            "the order in which its output lists the goal probabilities.")
     blocks["notes"] = bt.notes
 
     for doc in (kitchen, blocks, wang):
@@ -1166,7 +1179,7 @@ def main(argv=None) -> int:
             continue
         desired = read_desired(path)
         compare_desired("wang2017-kitchen", case, w_kitchen[case], desired, diffs)
-        compare_desired("kitchen", case, f_kitchen[case], desired, diffs)
+        compare_desired("kitchen", case, f_kitchen[case], desired, diffs, w_kitchen[case].steps)
 
     print("\n".join(report))
     print(f"Differences from W's DesiredResult files ({len(diffs)}):")
