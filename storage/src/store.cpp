@@ -399,8 +399,9 @@ Status Store::backup_to(const std::string& path) const {
       const int finish_rc = sqlite3_backup_finish(backup);
       if (step_rc != SQLITE_DONE) destination.fail(step_rc, "copying pages to " + partial.string());
       if (finish_rc != SQLITE_OK) destination.fail(finish_rc, "finishing backup");
-      // The destination is a rollback-journal database: closing it leaves one
-      // self-contained file, synced by SQLite's commit.
+      // The destination connection writes with a rollback journal and syncs on commit,
+      // so closing it leaves one self-contained file. (Its header is copied from the
+      // source and so says WAL; that needs no -wal file to be complete.)
     }
     std::filesystem::rename(partial, target);
     sync_directory(target);

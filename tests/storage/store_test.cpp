@@ -420,7 +420,11 @@ TEST_F(StoreTest, BackupWhileWritingIsConsistent) {
   });
   int backups = 0;
   do {
-    const std::string path = dir_.file("b" + std::to_string(backups++) + ".db");
+    // (std::string{"b"} += ...: GCC 12 -O3 warns falsely (-Wrestrict) on "b" + string.)
+    std::string name{"backup-"};
+    name += std::to_string(backups++);
+    name += ".db";
+    const std::string path = dir_.file(name);
     ASSERT_TRUE(store_.backup_to(path).ok());
     Store copy = Store::open(path);
     const auto session = copy.get_session("s1");
