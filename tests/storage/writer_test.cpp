@@ -196,6 +196,42 @@ TEST(Writer, AFailedRequestDoesNotPoisonItsGroup) {
   EXPECT_EQ(stats.requests_failed, 3U);
 }
 
+TEST(Writer, ARequestFailingHalfwayIsRolledBackAlone) {
+  TempDir dir;
+  const std::string path = dir.file("d4gr.db");
+  StoreOptions options;
+  options.busy_timeout = std::chrono::milliseconds(60000);
+  Store store = Store::open(path, options);
+  for (const char* id : {"a", "b"}) ASSERT_TRUE(store.create_session(make_session(id)).ok());
+  {
+    // Only a failure at INSERT time (after earlier rows of the request were written)
+    // needs the savepoint; provoke one with a test-only trigger.
+    Database raw(path, OpenMode::read_write);
+    raw.exec("CREATE TRIGGER test_boom BEFORE INSERT ON events WHEN NEW.payload = 'boom' "
+             "BEGIN SELECT RAISE(ABORT, 'boom'); END");
+  }
+  WriteLockHolder lock(path);
+  Completions completions;
+  std::vector<EventRecord> halfway{make_event(1), make_event(2), make_event(3)};
+  halfway[2].payload = "boom";
+  ASSERT_TRUE(store.append({"b", {make_event(1)}, {}},
+                           [&](const Status& s) { completions.record(0, s); }).ok());
+  ASSERT_TRUE(store.append({"a", halfway, {}}, [&](const Status& s) { completions.record(1, s); }).ok());
+  ASSERT_TRUE(store.append({"b", {make_event(2)}, {}},
+                           [&](const Status& s) { completions.record(2, s); }).ok());
+  lock.release();
+  completions.wait_for(3);
+  const auto statuses = completions.statuses();
+  EXPECT_TRUE(statuses[0].ok()) << statuses[0];
+  EXPECT_FALSE(statuses[1].ok());
+  EXPECT_NE(statuses[1].message().find("boom"), std::string::npos) << statuses[1];
+  EXPECT_TRUE(statuses[2].ok()) << statuses[2];
+  EXPECT_TRUE(store.all_events("a").empty());  // events 1 and 2 were undone too
+  EXPECT_EQ(store.get_session("a")->last_seq, 0);
+  EXPECT_EQ(store.all_events("b").size(), 2U);
+  EXPECT_TRUE(store.append_sync({"a", {make_event(1)}, {}}).ok());
+}
+
 TEST(Writer, FullQueueReturnsBusyWithoutBlocking) {
   TempDir dir;
   const std::string path = dir.file("d4gr.db");
