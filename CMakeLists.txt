@@ -13,6 +13,11 @@ option(D4GR_BUILD_BENCH "Build the Google Benchmark suites" ON)
 # Warnings for every project target; third-party headers are included as SYSTEM.
 add_library(d4gr_warnings INTERFACE)
 target_compile_options(d4gr_warnings INTERFACE -Wall -Wextra -Werror)
+# GCC 12 at -O2/-O3 reports a false -Wrestrict inside libstdc++ for
+# `"literal" + std::string` (GCC bug 105329); keep it from failing the build.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  target_compile_options(d4gr_warnings INTERFACE -Wno-restrict)
+endif()
 
 if(D4GR_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
