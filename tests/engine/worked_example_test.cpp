@@ -96,11 +96,13 @@ TEST(WrongStep, KitchenCase7TurningTheFaucetOffAfterSoap) {
   EXPECT_EQ(r.summary().predicted_next_step(), step(*d, "turn_on_faucet_1"));
   const auto faucet = *d->find_attribute("faucet_1.state");
   EXPECT_GT(r.belief(faucet, *d->attributes[static_cast<std::size_t>(faucet)].find_value("off")), 0.9);
-  // The person then starts again correctly.
+  // The person then turns the faucet on again: washing continues in the
+  // repaired explanation while tea and coffee may start afresh, as at step 0.
   const auto again = r.infer(effects_of(*d, "turn_on_faucet_1"));
   EXPECT_FALSE(again.wrong_step_suspected);
   r.complete(again);
-  EXPECT_EQ(r.summary().predicted_next_step(), step(*d, "use_soap"));
+  EXPECT_EQ(r.summary().explanation_count, 3u);
+  EXPECT_NEAR(r.summary().next_step_probability[static_cast<std::size_t>(step(*d, "use_soap"))], 1.0 / 3, 1e-3);
 }
 
 TEST(SessionCopy, IsIndependentAndCheap) {
