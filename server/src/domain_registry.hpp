@@ -1,0 +1,45 @@
+// The loaded task domains, by name. Shared by every session: a session holds
+// its own shared_ptr<const Domain>, so replacing a domain (PUT) never changes a
+// running session — new sessions get the new document.
+//
+// Every *.json file at the top of the domains directory is loaded at start;
+// any file that does not validate stops the start (nothing half-loaded).
+// A PUT writes `<dir>/<name>.json` atomically (write beside, rename) so the
+// domain survives a restart.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "d4gr/api/problem.hpp"
+#include "d4gr/domain.hpp"
+
+namespace d4gr::server {
+
+class domain_registry {
+ public:
+  explicit domain_registry(std::string dir) : dir_(std::move(dir)) {}
+
+  // Loads the directory; returns the error messages (empty on success).
+  std::vector<std::string> load_all();
+
+  std::shared_ptr<const Domain> find(const std::string& name) const;
+  std::vector<std::shared_ptr<const Domain>> all() const;  // by name
+
+  // Validates `document` fully and installs it under `name`. created = new name.
+  // The problem (422 with every path) when it does not validate.
+  std::optional<api::Problem> put(const std::string& name, const nlohmann::json& document, bool& created);
+
+ private:
+  std::string dir_;
+  mutable std::mutex mutex_;
+  std::map<std::string, std::shared_ptr<const Domain>> domains_;
+};
+
+}  // namespace d4gr::server

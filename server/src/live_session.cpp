@@ -1,0 +1,468 @@
+#include "live_session.hpp"
+
+#include <cmath>
+
+namespace d4gr::server {
+
+using nlohmann::json;
+
+namespace {
+
+std::int64_t now_ms() {
+  using namespace std::chrono;
+  return duration_cast<milliseconds>(system_clock::now().time_since_epoch()).count();
+}
+
+SessionConfig config_of(const storage::SessionRecord& r) {
+  SessionConfig c;
+  if (auto p = policy_from_string(r.policy)) c.policy = *p;
+  c.sensor_reliability = r.sensor_reliability;
+  return c;
+}
+
+bool is_input(const std::string& kind) { return kind == "sensor" || kind == "speech" || kind == "end"; }
+
+std::optional<Decision> decision_from_json(const Domain& d, const json& j) {
+  if (!j.is_object() || !j.contains("kind")) return std::nullopt;
+  Decision out;
+  const std::string kind = j.value("kind", "");
+  auto step_of = [&](const json& x) -> std::optional<StepId> {
+    if (!x.is_object() || !x.contains("step") || !x["step"].is_string()) return std::nullopt;
+    return d.find_step(x["step"].get<std::string>());
+  };
+  if (kind == "wait") {
+    out.kind = DecisionKind::wait;
+  } else if (kind == "ask") {
+    out.kind = DecisionKind::ask;
+    auto s = step_of(j.value("question", json()));
+    if (!s) return std::nullopt;
+    out.question = Question{*s, j["question"].value("text", "")};
+  } else if (kind == "inform") {
+    out.kind = DecisionKind::inform;
+    auto s = step_of(j.value("instruction", json()));
+    if (!s) return std::nullopt;
+    out.instruction = Instruction{*s, j["instruction"].value("text", ""), j["instruction"].value("probability", 0.0)};
+  } else {
+    return std::nullopt;
+  }
+  return out;
+}
+
+}  // namespace
+
+live_session::live_session(session_context& ctx, strand_type strand, storage::SessionRecord record,
+                           std::shared_ptr<const Domain> domain)
+    : ctx_(ctx),
+      strand_(std::move(strand)),
+      record_(std::move(record)),
+      domain_(std::move(domain)),
+      tokens_(ctx.limits.events_burst),
+      refilled_(std::chrono::steady_clock::now()) {}
+
+// ---- engine side ----
+
+std::optional<std::string> live_session::replay(const std::vector<storage::EventRecord>& events) {
+  engine_ = std::make_unique<Session>(domain_, config_of(record_), static_cast<std::uint64_t>(record_.seed));
+  last_inference_.reset();
+  std::optional<json> last_belief;
+  try {
+    for (std::size_t i = 0; i < events.size(); ++i) {
+      const auto& e = events[i];
+      if (e.kind == "belief") {
+        last_belief = json::parse(e.payload);
+        continue;
+      }
+      if (e.kind == "end") break;
+      if (e.kind == "sensor") {
+        const json p = json::parse(e.payload);
+        std::vector<SensorReading> readings;
+        for (auto it = p.at("readings").begin(); it != p.at("readings").end(); ++it) {
+          auto a = domain_->find_attribute(it.key());
+          if (!a) return "seq " + std::to_string(e.seq) + ": unknown sensor \"" + it.key() + "\"";
+          auto v = domain_->attributes[static_cast<std::size_t>(*a)].find_value(it.value().get<std::string>());
+          if (!v) return "seq " + std::to_string(e.seq) + ": unknown value of \"" + it.key() + "\"";
+          readings.push_back({*a, *v});
+        }
+        // The decision recorded for this step is in its belief event.
+        std::optional<Decision> decision;
+        for (std::size_t k = i + 1; k < events.size() && !is_input(events[k].kind); ++k)
+          if (events[k].kind == "belief") {
+            decision = decision_from_json(*domain_, json::parse(events[k].payload).value("decision", json()));
+            break;
+          }
+        if (!decision) return "seq " + std::to_string(e.seq) + ": no recorded decision for this sensor event";
+        StepOutcome o = engine_->observe(readings, decision);
+        last_inference_ = std::move(o.inference);
+      } else if (e.kind == "speech") {
+        const json p = json::parse(e.payload);
+        AnswerOutcome a = engine_->answer(p.at("text").get<std::string>());
+        if (p.value("applied", a.applied) != a.applied)
+          return "seq " + std::to_string(e.seq) + ": the answer replays differently";
+      }
+    }
+  } catch (const std::exception& ex) {
+    return std::string("replay failed: ") + ex.what();
+  }
+  refresh_snapshots();
+  // Self-check: the replayed belief must be the one that was acknowledged.
+  if (last_belief) {
+    json now = *engine_belief_;
+    now.erase("world");
+    json then = *last_belief;
+    for (const char* k : {"decision", "step_completed", "closed_unanswered", "id"}) then.erase(k);
+    if (now != then)
+      ctx_.log.warn("restored belief differs from the logged one", {{"session_id", record_.id}});
+  }
+  return std::nullopt;
+}
+
+void live_session::refresh_snapshots() {
+  engine_belief_ = std::make_shared<const json>(
+      api::belief_json(*engine_, last_inference_ ? &*last_inference_ : nullptr, /*with_world=*/true));
+  engine_next_ = std::make_shared<const json>(api::next_instruction_json(*engine_));
+}
+
+std::optional<std::string> live_session::restore(const std::vector<storage::EventRecord>& events) {
+  auto err = replay(events);
+  if (err) return err;
+  last_seq_ = events.empty() ? 0 : events.back().seq;
+  belief_ = engine_belief_;
+  next_ = engine_next_;
+  ended_ = record_.status == storage::SessionStatus::ended;
+  return std::nullopt;
+}
+
+live_session::outcome live_session::run_engine(const input& in) {
+  outcome out;
+  const auto t0 = std::chrono::steady_clock::now();
+  try {
+    if (in.kind == input_kind::sensor) {
+      StepOutcome o = engine_->observe(in.readings);
+      last_inference_ = o.inference;
+      json sensor{{"readings", api::readings_json(*domain_, in.readings)}, {"source", in.source}};
+      if (in.client_time) sensor["client_time"] = *in.client_time;
+      if (!in.client_id.is_null()) sensor["id"] = in.client_id;
+      out.events.emplace_back("sensor", std::move(sensor));
+      if (o.decision.question) out.events.emplace_back("question", api::question_json(*domain_, *o.decision.question));
+      if (o.decision.instruction)
+        out.events.emplace_back("instruction", api::instruction_json(*domain_, *o.decision.instruction));
+      refresh_snapshots();
+      json summary = *engine_belief_;
+      summary.erase("world");
+      summary["decision"] = api::decision_json(*domain_, o.decision);
+      summary["step_completed"] = o.step_completed;
+      summary["closed_unanswered"] = o.closed_unanswered;
+      if (!in.client_id.is_null()) summary["id"] = in.client_id;
+      out.events.emplace_back("belief", std::move(summary));
+      out.reply = {{"decision", api::decision_json(*domain_, o.decision)},
+                   {"step_completed", o.step_completed},
+                   {"closed_unanswered", o.closed_unanswered}};
+    } else {
+      AnswerOutcome a = engine_->answer(in.text);
+      json speech{{"text", in.text}, {"answer", to_string(a.answer)}, {"applied", a.applied}, {"source", in.source}};
+      if (!in.client_id.is_null()) speech["id"] = in.client_id;
+      out.events.emplace_back("speech", std::move(speech));
+      if (a.applied) {
+        if (a.decision.question) out.events.emplace_back("question", api::question_json(*domain_, *a.decision.question));
+        if (a.decision.instruction)
+          out.events.emplace_back("instruction", api::instruction_json(*domain_, *a.decision.instruction));
+        refresh_snapshots();
+        json summary = *engine_belief_;
+        summary.erase("world");
+        summary["decision"] = api::decision_json(*domain_, a.decision);
+        summary["step_completed"] = a.step_completed;
+        summary["closed_unanswered"] = false;
+        if (!in.client_id.is_null()) summary["id"] = in.client_id;
+        out.events.emplace_back("belief", std::move(summary));
+      }
+      out.reply = {{"answer", to_string(a.answer)},
+                   {"applied", a.applied},
+                   {"decision", api::decision_json(*domain_, a.decision)},
+                   {"step_completed", a.step_completed}};
+    }
+  } catch (const std::exception& ex) {
+    out.failure = ex.what();
+  }
+  out.belief = engine_belief_;
+  out.next_instruction = engine_next_;
+  out.engine_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return out;
+}
+
+// ---- strand side ----
+
+bool live_session::take_token(int& retry_after) {
+  const auto now = std::chrono::steady_clock::now();
+  const double rate = ctx_.limits.events_per_second;
+  tokens_ = std::min(ctx_.limits.events_burst, tokens_ + rate * std::chrono::duration<double>(now - refilled_).count());
+  refilled_ = now;
+  if (tokens_ >= 1.0) {
+    tokens_ -= 1.0;
+    return true;
+  }
+  retry_after = std::max(1, static_cast<int>(std::ceil((1.0 - tokens_) / rate)));
+  return false;
+}
+
+void live_session::enqueue(input in) {
+  net::dispatch(strand_, [self = shared_from_this(), in = std::move(in)]() mutable {
+    auto refuse = [&](api::Problem p) { in.done(step_reply{std::move(p), {}, self->last_seq_}); };
+    if (!self->ctx_.accepting.load()) return refuse({api::errc::shutting_down, "the server is shutting down"});
+    if (self->ended_) return refuse({api::errc::session_ended, "session " + self->record_.id + " has ended"});
+    if (in.kind != input_kind::end) {
+      if (self->queue_.size() >= self->ctx_.limits.session_queue) {
+        api::Problem p{api::errc::rate_limited, "too many inputs are waiting for this session"};
+        p.retry_after = 1;
+        self->ctx_.stats.rate_limited++;
+        return refuse(std::move(p));
+      }
+      int retry = 1;
+      if (!self->take_token(retry)) {
+        api::Problem p{api::errc::rate_limited,
+                       "more than " + std::to_string(self->ctx_.limits.events_per_second) +
+                           " events per second for this session"};
+        p.retry_after = retry;
+        self->ctx_.stats.rate_limited++;
+        return refuse(std::move(p));
+      }
+    }
+    self->ctx_.in_flight++;
+    self->queue_.push_back(std::move(in));
+    self->pump();
+  });
+}
+
+void live_session::submit_sensor(api::SensorEvent event, json client_id, std::string source, reply_handler done) {
+  input in;
+  in.kind = input_kind::sensor;
+  in.readings = std::move(event.readings);
+  in.client_time = event.time_ms;
+  in.client_id = std::move(client_id);
+  in.source = std::move(source);
+  in.done = std::move(done);
+  in.received = std::chrono::steady_clock::now();
+  enqueue(std::move(in));
+}
+
+void live_session::submit_speech(std::string text, json client_id, std::string source, reply_handler done) {
+  input in;
+  in.kind = input_kind::speech;
+  in.text = std::move(text);
+  in.client_id = std::move(client_id);
+  in.source = std::move(source);
+  in.done = std::move(done);
+  in.received = std::chrono::steady_clock::now();
+  enqueue(std::move(in));
+}
+
+void live_session::submit_end(reply_handler done) {
+  input in;
+  in.kind = input_kind::end;
+  in.source = "http";
+  in.done = std::move(done);
+  in.received = std::chrono::steady_clock::now();
+  enqueue(std::move(in));
+}
+
+void live_session::finish_input(input& in, step_reply reply) {
+  if (in.kind != input_kind::end && !reply.problem)
+    ctx_.stats.step_duration(in.kind == input_kind::speech)
+        .observe(std::chrono::duration<double>(std::chrono::steady_clock::now() - in.received).count());
+  reply.last_seq = last_seq_;
+  in.done(std::move(reply));
+  ctx_.in_flight--;
+}
+
+void live_session::pump() {
+  while (!busy_ && !queue_.empty()) {
+    auto in = std::make_shared<input>(std::move(queue_.front()));
+    queue_.pop_front();
+    if (ended_) {
+      finish_input(*in, {api::Problem{api::errc::session_ended, "session " + record_.id + " has ended"}, {}});
+      continue;
+    }
+    busy_ = true;
+    if (in->kind == input_kind::end) {
+      // Ending needs no engine work: straight to the log.
+      auto out = std::make_shared<outcome>();
+      out->events.emplace_back("end", json{{"source", in->source}});
+      out->belief = belief_;
+      out->next_instruction = next_;
+      on_engine_done(in, out);
+      return;
+    }
+    // Engine work on the pool; the outcome comes back to the strand.
+    net::post(ctx_.workers, [self = shared_from_this(), in]() {
+      auto out = std::make_shared<outcome>(self->run_engine(*in));
+      net::post(self->strand_, [self, in, out]() { self->on_engine_done(in, out); });
+    });
+  }
+}
+
+void live_session::on_engine_done(std::shared_ptr<input> in, std::shared_ptr<outcome> out) {
+  if (in->kind != input_kind::end) ctx_.stats.engine_duration(in->kind == input_kind::speech).observe(out->engine_seconds);
+  if (out->failure) {
+    ctx_.log.error("engine failure", {{"session_id", record_.id}, {"error", *out->failure}});
+    finish_input(*in, {api::Problem{api::errc::internal, "the engine failed on this input"}, {}});
+    rebuild_then_resume();
+    return;
+  }
+  storage::AppendRequest req;
+  req.session_id = record_.id;
+  const std::int64_t t = now_ms();
+  const std::int64_t first = last_seq_ + 1;
+  std::vector<std::shared_ptr<const std::string>> frames;
+  std::int64_t seq = first;
+  for (auto& [kind, payload] : out->events) {
+    storage::EventRecord e;
+    e.seq = seq;
+    e.time_ms = t;
+    e.kind = kind;
+    e.payload = payload.dump();
+    frames.push_back(std::make_shared<const std::string>(api::frame_json(kind, seq, t, payload).dump()));
+    req.events.push_back(std::move(e));
+    ++seq;
+  }
+  if (in->kind == input_kind::end) req.end_at_ms = t;
+  auto self = shared_from_this();
+  auto st = ctx_.store.append(std::move(req), [self, in, out, first, frames](const storage::Status& s) mutable {
+    // Writer thread: hand the result back to the strand.
+    net::post(self->strand_, [self, in, out, first, frames = std::move(frames), s]() mutable {
+      self->on_durable(in, out, first, std::move(frames), s);
+    });
+  });
+  if (!st.ok()) {
+    api::Problem p{st.code() == storage::errc::stopped ? api::errc::shutting_down : api::errc::storage_busy,
+                   "the event log did not accept the input: " + st.to_string()};
+    p.retry_after = 1;
+    finish_input(*in, {std::move(p), {}});
+    if (in->kind == input_kind::end) {
+      busy_ = false;
+      pump();
+    } else {
+      rebuild_then_resume();
+    }
+  }
+}
+
+void live_session::on_durable(std::shared_ptr<input> in, std::shared_ptr<outcome> out, std::int64_t first_seq,
+                              std::vector<std::shared_ptr<const std::string>> frames, storage::Status status) {
+  if (!status.ok()) {
+    ctx_.log.error("append failed", {{"session_id", record_.id}, {"status", status.to_string()}});
+    api::Problem p{status.code() == storage::errc::busy ? api::errc::storage_busy : api::errc::internal,
+                   "the event log failed: " + status.to_string()};
+    finish_input(*in, {std::move(p), {}});
+    if (in->kind == input_kind::end) {
+      busy_ = false;
+      pump();
+    } else {
+      rebuild_then_resume();
+    }
+    return;
+  }
+  last_seq_ = first_seq + static_cast<std::int64_t>(frames.size()) - 1;
+  belief_ = out->belief;
+  next_ = out->next_instruction;
+  broadcast(frames, first_seq);
+  json body = out->reply.is_object() ? out->reply : json::object();
+  body["session_id"] = record_.id;
+  body["seq"] = first_seq;
+  body["last_seq"] = last_seq_;
+  if (in->kind == input_kind::end) {
+    ended_ = true;
+    body["status"] = "ended";
+    for (auto& w : watchers_) w->finish(1000, "session ended");
+    watchers_.clear();
+    ctx_.stats.sessions_open--;
+    if (ctx_.on_ended) ctx_.on_ended(record_.id);
+  } else {
+    body["belief"] = *belief_;
+  }
+  busy_ = false;
+  finish_input(*in, {std::nullopt, std::move(body)});
+  pump();
+}
+
+void live_session::rebuild_then_resume() {
+  // busy_ stays set: the worker owns the engine until the replay is done.
+  busy_ = true;
+  net::post(ctx_.workers, [self = shared_from_this()]() {
+    std::optional<std::string> err;
+    try {
+      err = self->replay(self->ctx_.store.all_events(self->record_.id));
+    } catch (const std::exception& ex) {
+      err = ex.what();
+    }
+    net::post(self->strand_, [self, err]() {
+      if (err) {
+        self->ctx_.log.error("rollback replay failed; the session is closed to input",
+                             {{"session_id", self->record_.id}, {"error", *err}});
+        self->ended_ = true;  // refuse further input rather than diverge from the log
+      } else {
+        self->belief_ = self->engine_belief_;
+        self->next_ = self->engine_next_;
+      }
+      self->busy_ = false;
+      self->pump();
+    });
+  });
+}
+
+void live_session::broadcast(const std::vector<std::shared_ptr<const std::string>>& frames, std::int64_t first_seq) {
+  for (auto& w : watchers_)
+    for (std::size_t i = 0; i < frames.size(); ++i) w->deliver(frames[i], first_seq + static_cast<std::int64_t>(i));
+}
+
+void live_session::snapshot(std::function<void(session_snapshot)> done) {
+  net::dispatch(strand_, [self = shared_from_this(), done = std::move(done)]() {
+    done(session_snapshot{self->belief_, self->next_, self->last_seq_, self->ended_});
+  });
+}
+
+void live_session::attach(std::shared_ptr<watcher> w, std::optional<std::int64_t> after) {
+  net::dispatch(strand_, [self = shared_from_this(), w = std::move(w), after]() {
+    if (after) {
+      if (*after > self->last_seq_) {
+        api::Problem p{api::errc::invalid_parameter,
+                       "after=" + std::to_string(*after) + " is beyond the session's last seq " +
+                           std::to_string(self->last_seq_),
+                       "?after"};
+        w->deliver(std::make_shared<const std::string>(api::ws_error_json(p, nullptr, self->last_seq_).dump()),
+                   self->last_seq_);
+      }
+      // Everything durable after `after` (all of it is, up to last_seq_), then live.
+      std::int64_t from = *after;
+      while (from < self->last_seq_) {
+        auto page = self->ctx_.store.history(self->record_.id, from, self->ctx_.limits.max_page);
+        if (page.empty()) break;
+        for (const auto& e : page) {
+          if (e.seq > self->last_seq_) break;
+          json payload = json::parse(e.payload, nullptr, false);
+          w->deliver(std::make_shared<const std::string>(api::frame_json(e.kind, e.seq, e.time_ms, payload).dump()),
+                     e.seq);
+          from = e.seq;
+        }
+      }
+    }
+    if (self->ended_) {
+      w->finish(1000, "session ended");
+      return;
+    }
+    self->watchers_.push_back(w);
+  });
+}
+
+void live_session::detach(const watcher* w) {
+  net::dispatch(strand_, [self = shared_from_this(), w]() {
+    std::erase_if(self->watchers_, [w](const std::shared_ptr<watcher>& x) { return x.get() == w; });
+  });
+}
+
+void live_session::close_watchers(std::uint16_t code, std::string reason) {
+  net::dispatch(strand_, [self = shared_from_this(), code, reason = std::move(reason)]() {
+    for (auto& x : self->watchers_) x->finish(code, reason);
+    self->watchers_.clear();
+  });
+}
+
+}  // namespace d4gr::server

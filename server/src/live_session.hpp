@@ -1,0 +1,169 @@
+// One open D4GR session on this server: the engine Session, its place in the
+// durable log, its watchers (WebSocket connections) and its rate limit.
+//
+// Threads. Everything here runs on the session's strand, except the engine
+// work: an input (sensor event, speech) is taken off the queue, the engine
+// call is posted to the worker pool, and its outcome is posted back to the
+// strand. While that is in flight `busy_` is set and the strand touches
+// neither the engine nor the next input, so the engine needs no mutex and one
+// session's planning never holds up another session's I/O. Reads (belief,
+// next instruction) are answered from the snapshot of the last acknowledged
+// step, never from the engine, so they never wait for a step.
+//
+// Durability. The events of a step (input first, then question / instruction,
+// then the belief summary) are appended to the log in one request; only the
+// store's completion callback, posted back to the strand, releases the reply
+// and the frames to the watchers. An append the store refuses or fails rolls
+// the engine back by replaying the durable log, so a refused input leaves no
+// trace anywhere. The same replay restores a session on start: recorded
+// decisions are passed to Session::observe, nothing is re-planned.
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "config.hpp"
+#include "d4gr/api/messages.hpp"
+#include "d4gr/session.hpp"
+#include "d4gr/storage/store.hpp"
+#include "logger.hpp"
+#include "metrics.hpp"
+#include "net.hpp"
+
+namespace d4gr::server {
+
+// A connection that receives the session's stream (websocket_session).
+class watcher {
+ public:
+  virtual ~watcher() = default;
+  // Thread-safe. Queues one frame (JSON text) carrying `seq`.
+  virtual void deliver(std::shared_ptr<const std::string> frame, std::int64_t seq) = 0;
+  // Thread-safe. Sends what is queued, then closes with `code` and `reason`.
+  virtual void finish(std::uint16_t code, std::string reason) = 0;
+};
+
+// What every session uses; owned by the server, outlives every session.
+struct session_context {
+  net::thread_pool& workers;
+  storage::Store& store;
+  metrics& stats;
+  logger& log;
+  const Limits& limits;
+  std::atomic<bool> accepting{true};       // false once shutdown began
+  std::atomic<std::int64_t> in_flight{0};  // inputs accepted and not yet answered
+  std::function<void(const std::string& id)> on_ended;  // the manager forgets the session
+
+  session_context(net::thread_pool& w, storage::Store& s, metrics& m, logger& l, const Limits& lim)
+      : workers(w), store(s), stats(m), log(l), limits(lim) {}
+};
+
+struct step_reply {
+  std::optional<api::Problem> problem;
+  nlohmann::json body;  // the HTTP reply (without problem)
+  std::int64_t last_seq = 0;  // the session's last seq when the reply was made
+};
+using reply_handler = std::function<void(step_reply)>;
+
+struct session_snapshot {
+  std::shared_ptr<const nlohmann::json> belief;            // full belief (with world)
+  std::shared_ptr<const nlohmann::json> next_instruction;
+  std::int64_t last_seq = 0;
+  bool ended = false;
+};
+
+class live_session : public std::enable_shared_from_this<live_session> {
+ public:
+  using strand_type = net::strand<net::io_context::executor_type>;
+
+  live_session(session_context& ctx, strand_type strand, storage::SessionRecord record,
+               std::shared_ptr<const Domain> domain);
+
+  // Before the session is shared: rebuilds the engine from `events` (the whole
+  // log). An error message when the log cannot be replayed.
+  std::optional<std::string> restore(const std::vector<storage::EventRecord>& events);
+
+  const std::string& id() const { return record_.id; }
+  const std::string& user_id() const { return record_.user_id; }
+  const Domain& domain() const { return *domain_; }
+  const std::shared_ptr<const Domain>& domain_ptr() const { return domain_; }
+
+  // Inputs. `done` runs once, on the session's strand.
+  void submit_sensor(api::SensorEvent event, nlohmann::json client_id, std::string source, reply_handler done);
+  void submit_speech(std::string text, nlohmann::json client_id, std::string source, reply_handler done);
+  void submit_end(reply_handler done);
+
+  void snapshot(std::function<void(session_snapshot)> done);
+
+  // Adds a watcher; with `after`, first replays the logged frames after it.
+  void attach(std::shared_ptr<watcher> w, std::optional<std::int64_t> after);
+  void detach(const watcher* w);
+  // Shutdown: close every watcher with `code`.
+  void close_watchers(std::uint16_t code, std::string reason);
+
+ private:
+  enum class input_kind { sensor, speech, end };
+  struct input {
+    input_kind kind = input_kind::sensor;
+    std::vector<SensorReading> readings;
+    std::optional<std::int64_t> client_time;
+    std::string text;
+    nlohmann::json client_id;
+    std::string source;
+    reply_handler done;
+    std::chrono::steady_clock::time_point received;
+  };
+  struct outcome {
+    std::vector<std::pair<std::string, nlohmann::json>> events;  // kind, payload
+    nlohmann::json reply;
+    std::shared_ptr<const nlohmann::json> belief;
+    std::shared_ptr<const nlohmann::json> next_instruction;
+    double engine_seconds = 0.0;
+    std::optional<std::string> failure;
+  };
+
+  void enqueue(input in);
+  void pump();
+  outcome run_engine(const input& in);  // worker thread, busy_ set
+  void on_engine_done(std::shared_ptr<input> in, std::shared_ptr<outcome> out);
+  void on_durable(std::shared_ptr<input> in, std::shared_ptr<outcome> out, std::int64_t first_seq,
+                  std::vector<std::shared_ptr<const std::string>> frames, storage::Status status);
+  void finish_input(input& in, step_reply reply);
+  void rebuild_then_resume();  // roll the engine back to the durable log
+  std::optional<std::string> replay(const std::vector<storage::EventRecord>& events);  // engine side
+  void refresh_snapshots();                                                            // engine side
+  bool take_token(int& retry_after);
+  void broadcast(const std::vector<std::shared_ptr<const std::string>>& frames, std::int64_t first_seq);
+
+  session_context& ctx_;
+  strand_type strand_;
+  storage::SessionRecord record_;
+  std::shared_ptr<const Domain> domain_;
+
+  // Engine side: touched by a worker while busy_, or before the session is shared.
+  std::unique_ptr<Session> engine_;
+  std::optional<StepInference> last_inference_;
+  std::shared_ptr<const nlohmann::json> engine_belief_;
+  std::shared_ptr<const nlohmann::json> engine_next_;
+
+  // Strand side.
+  bool busy_ = false;
+  bool ended_ = false;
+  std::int64_t last_seq_ = 0;
+  std::deque<input> queue_;
+  std::shared_ptr<const nlohmann::json> belief_;
+  std::shared_ptr<const nlohmann::json> next_;
+  std::vector<std::shared_ptr<watcher>> watchers_;
+  double tokens_ = 0.0;
+  std::chrono::steady_clock::time_point refilled_;
+};
+
+}  // namespace d4gr::server

@@ -1,0 +1,130 @@
+// The HTTP API of product.md, as plain functions of a request: routing,
+// authentication, scopes, validation, and the calls into sessions, store and
+// domains. No Beast here: http_session turns Beast messages into these plain
+// values and back, so this file compiles quickly and reads like the spec.
+//
+// Every refusal is an api::Problem turned into application/problem+json at
+// one place (problem_response). Every check runs before anything is queued or
+// written, so a refused request changes nothing.
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <functional>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "auth.hpp"
+#include "config.hpp"
+#include "d4gr/api/problem.hpp"
+#include "domain_registry.hpp"
+#include "logger.hpp"
+#include "metrics.hpp"
+#include "net.hpp"
+#include "session_manager.hpp"
+
+namespace d4gr::server {
+
+struct http_request {
+  std::string method;  // "GET"
+  std::string target;  // path and query as sent (never logged: it may hold access_token)
+  std::string path;    // decoded path, no query
+  std::map<std::string, std::string> query;
+  std::string body;
+  std::string authorization;
+  std::string websocket_protocols;  // Sec-WebSocket-Protocol
+  std::string request_id;
+  std::string remote;
+  std::chrono::steady_clock::time_point received = std::chrono::steady_clock::now();
+};
+
+struct http_response {
+  int status = 200;
+  std::string content_type = "application/json";
+  std::string body;
+  std::vector<std::pair<std::string, std::string>> headers;
+};
+
+using respond_fn = std::function<void(http_response)>;
+
+// What a WebSocket upgrade needs once it is allowed.
+struct ws_plan {
+  std::shared_ptr<live_session> session;
+  bool read_only = true;
+  std::optional<std::int64_t> after;
+  std::string subprotocol;  // echoed in the handshake response ("" = none)
+  std::string token_id;
+  std::string request_id;
+};
+
+// Fixed at start; shared by every connection.
+struct api_services {
+  const Config& config;
+  domain_registry& domains;
+  authenticator& auth;
+  session_manager& sessions;
+  storage::Store& store;
+  metrics& stats;
+  logger& log;
+  net::thread_pool& workers;
+  session_context& session_ctx;
+  std::atomic<bool> ready{false};
+};
+
+class rest_api {
+ public:
+  explicit rest_api(api_services& s) : s_(s) {}
+
+  // Answers `req` through `respond` (once; possibly from another thread).
+  void handle(http_request req, respond_fn respond);
+
+  // Checks a WebSocket upgrade request. The plan, or (through `respond`) the
+  // HTTP refusal.
+  std::optional<ws_plan> prepare_websocket(const http_request& req, const respond_fn& respond);
+
+  // For refusals found outside the router (413, 431 from the parser).
+  http_response problem_response(const api::Problem& p, const http_request& req) const;
+  // Counts and logs a finished request under its route template.
+  void record(const http_request& req, const std::string& route, int status) const;
+  // The route template of a path ("/v1/sessions/{id}/events").
+  static std::string route_of(const std::string& method, const std::string& path);
+
+  api_services& services() { return s_; }
+
+ private:
+  struct ctx;
+  void route(std::shared_ptr<ctx> c);
+  std::optional<principal> authenticate(ctx& c, bool allow_query_token = false);
+  std::optional<storage::SessionRecord> visible_session(ctx& c, const principal& who, const std::string& id);
+
+  void health(ctx& c);
+  void ready(ctx& c);
+  void metrics_text(ctx& c);
+  void list_domains(ctx& c);
+  void get_domain(ctx& c, const std::string& name);
+  void put_domain(std::shared_ptr<ctx> c, const std::string& name);
+  void create_session(std::shared_ptr<ctx> c);
+  void list_sessions(ctx& c);
+  void get_session(ctx& c, const std::string& id);
+  void end_session(std::shared_ptr<ctx> c, const std::string& id);
+  void post_event(std::shared_ptr<ctx> c, const std::string& id);
+  void post_speech(std::shared_ptr<ctx> c, const std::string& id);
+  void get_belief(std::shared_ptr<ctx> c, const std::string& id, bool next_instruction);
+  void get_history(ctx& c, const std::string& id);
+  void create_token(std::shared_ptr<ctx> c);
+  void list_tokens(ctx& c);
+  void revoke_token(ctx& c, const std::string& id);
+  void static_file(ctx& c);
+
+  api_services& s_;
+};
+
+nlohmann::json session_json(const storage::SessionRecord& r);
+
+}  // namespace d4gr::server

@@ -1,0 +1,168 @@
+#include "server.hpp"
+
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include "auth.hpp"
+#include "domain_registry.hpp"
+#include "listener.hpp"
+#include "metrics.hpp"
+#include "rest_api.hpp"
+#include "session_manager.hpp"
+#include "shared_state.hpp"
+
+namespace d4gr::server {
+
+namespace {
+
+bool write_port_file(const std::string& path, unsigned short port) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::trunc);
+    out << port << "\n";
+    if (!out) return false;
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  return !ec;
+}
+
+// Polls `done` every 10 ms on the io_context until it holds or `deadline` passes, then calls `next`.
+void wait_until(net::io_context& ioc, std::function<bool()> done, std::chrono::steady_clock::time_point deadline,
+                std::function<void(bool)> next) {
+  if (done()) return next(true);
+  if (std::chrono::steady_clock::now() >= deadline) return next(false);
+  auto t = std::make_shared<net::steady_timer>(ioc, std::chrono::milliseconds(10));
+  t->async_wait([&ioc, t, done = std::move(done), deadline, next = std::move(next)](error_code) mutable {
+    wait_until(ioc, std::move(done), deadline, std::move(next));
+  });
+}
+
+}  // namespace
+
+int run_server(const Config& cfg, logger& log) {
+  // The store.
+  storage::StoreOptions so;
+  so.queue_capacity = cfg.store_queue;
+  so.max_batch = cfg.store_batch;
+  so.max_page = cfg.limits.max_page;
+  so.reader_connections = static_cast<std::size_t>(std::max(2, cfg.threads + 1));
+  std::error_code fec;
+  if (auto dir = std::filesystem::path(cfg.db).parent_path(); !dir.empty()) std::filesystem::create_directories(dir, fec);
+  std::optional<storage::Store> store_holder;
+  try {
+    store_holder.emplace(storage::Store::open(cfg.db, so));
+  } catch (const std::exception& ex) {
+    log.error("cannot open the database", {{"db", cfg.db}, {"error", ex.what()}});
+    return 1;
+  }
+  storage::Store& store = *store_holder;
+  const auto info = store.info();
+  log.info("database open", {{"db", cfg.db}, {"schema_version", info.schema_version}, {"journal_mode", info.journal_mode},
+                             {"synchronous", info.synchronous}});
+
+  // The domains.
+  domain_registry domains(cfg.domains);
+  if (auto errors = domains.load_all(); !errors.empty()) {
+    for (const auto& e : errors) log.error("domain does not load", {{"error", e}});
+    return 1;
+  }
+  {
+    nlohmann::json names = nlohmann::json::array();
+    for (const auto& d : domains.all()) names.push_back(d->name);
+    log.info("domains loaded", {{"dir", cfg.domains}, {"domains", names}});
+  }
+
+  // First start: an admin token, printed once on stdout (never logged).
+  if (store.list_tokens().empty()) {
+    std::string err;
+    if (auto t = create_token(store, storage::TokenScope::admin, {}, "bootstrap", err)) {
+      std::printf("admin token (shown once): %s\n", t->secret.c_str());
+      std::fflush(stdout);
+      log.info("bootstrap admin token created", {{"token_id", t->id}});
+    } else {
+      log.warn("could not create the bootstrap admin token", {{"error", err}});
+    }
+  }
+
+  metrics stats;
+  authenticator auth(store, cfg.token_cache_ms);
+  net::thread_pool workers(static_cast<std::size_t>(cfg.workers));
+  session_context sctx(workers, store, stats, log, cfg.limits);
+  {
+    net::io_context ioc(cfg.threads);
+    session_manager sessions(ioc, sctx, domains);
+
+    // Restore every open session before serving.
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto restored = sessions.restore_all(cfg.workers);
+    log.info("sessions restored", {{"sessions", restored},
+                                   {"ms", std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count()}});
+
+    api_services svc{cfg, domains, auth, sessions, store, stats, log, workers, sctx};
+    svc.ready = true;
+    rest_api api(svc);
+    auto state = std::make_shared<shared_state>(api, cfg, stats, log);
+    auto lst = std::make_shared<listener>(ioc, state);
+    if (auto err = lst->open(cfg.bind, static_cast<unsigned short>(cfg.port)); !err.empty()) {
+      log.error("cannot listen", {{"error", err}});
+      workers.join();
+      return 1;
+    }
+    if (!cfg.port_file.empty() && !write_port_file(cfg.port_file, lst->port()))
+      log.warn("cannot write the port file", {{"path", cfg.port_file}});
+    log.info("listening", {{"bind", cfg.bind},
+                           {"port", lst->port()},
+                           {"url", "http://" + cfg.bind + ":" + std::to_string(lst->port())},
+                           {"threads", cfg.threads},
+                           {"workers", cfg.workers}});
+    lst->run();
+
+    // Graceful shutdown on the first signal; at once on the second.
+    net::signal_set signals(ioc, SIGINT, SIGTERM);
+    bool shutting_down = false;
+    std::function<void(error_code, int)> on_signal = [&](error_code ec, int sig) {
+      if (ec) return;
+      if (shutting_down) {
+        log.warn("second signal: stopping now", {{"signal", sig}});
+        ioc.stop();
+        return;
+      }
+      shutting_down = true;
+      signals.async_wait(on_signal);
+      log.info("shutting down", {{"signal", sig}, {"in_flight", sctx.in_flight.load()}});
+      const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(cfg.shutdown_timeout_s);
+      sctx.accepting = false;
+      state->stopping = true;
+      lst->stop();
+      // Finish the steps in flight, then close the sockets.
+      wait_until(ioc, [&] { return sctx.in_flight.load() == 0; }, deadline, [&, deadline](bool finished) {
+        if (!finished) log.warn("shutdown: steps still in flight at the deadline", {{"in_flight", sctx.in_flight.load()}});
+        for (auto& ws : state->websockets()) ws->finish(1001, "server shutting down");
+        wait_until(ioc, [&] { return state->websocket_count() == 0 && state->active_requests.load() == 0; }, deadline,
+                   [&](bool closed) {
+                     if (!closed) log.warn("shutdown: connections still open at the deadline",
+                                           {{"websockets", state->websocket_count()}});
+                     ioc.stop();
+                   });
+      });
+    };
+    signals.async_wait(on_signal);
+
+    std::vector<std::thread> io_threads;
+    for (int i = 1; i < cfg.threads; ++i) io_threads.emplace_back([&ioc] { ioc.run(); });
+    ioc.run();
+    for (auto& t : io_threads) t.join();
+    workers.join();
+  }
+  // Everything accepted is committed; fold the WAL into the main file.
+  store.stop();
+  if (auto st = store.checkpoint(); !st.ok()) log.warn("checkpoint incomplete", {{"status", st.to_string()}});
+  log.info("stopped", nlohmann::json::object());
+  return 0;
+}
+
+}  // namespace d4gr::server
