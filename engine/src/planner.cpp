@@ -23,8 +23,12 @@ bool pending_has_other(const Explanation& e, StepId s) {
 std::vector<StepId> ranked_questions(const StepInference& inference, int max_questions) {
   std::vector<std::size_t> order(inference.candidates.size());
   std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(),
-                   [&](std::size_t a, std::size_t b) { return inference.prior[a] > inference.prior[b]; });
+  // Most expected first: pending-set mass (what the belief expected the person
+  // to do), then the prior (which also counts unstarted goals' first steps).
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+    if (inference.pending_mass[a] != inference.pending_mass[b]) return inference.pending_mass[a] > inference.pending_mass[b];
+    return inference.prior[a] > inference.prior[b];
+  });
   std::vector<StepId> out;
   for (auto i : order) {
     if (static_cast<int>(out.size()) >= max_questions) break;
@@ -47,26 +51,38 @@ void complete_step(Recognizer& belief, const StepInference& inference, std::opti
     const bool consistent = used == Answer::yes ? pending_has(e, asked) : pending_has_other(e, asked);
     return consistent ? model.consistent : model.inconsistent;
   });
-  if (!inference.wrong_step_suspected) {
-    belief.complete(inference);
-    return;
-  }
-  if (*answer == Answer::no) {
+  if (*answer == Answer::no && inference.wrong_step_suspected) {
+    // Something unexpected happened and it was not the step we thought: a wrong step.
     belief.complete_as_wrong_step(inference);
     return;
   }
-  // "Yes" although the sensors disagreed: take the person's word that `asked`
-  // happened, fold its effects into the readings and infer the step again.
-  const Domain& d = belief.domain();
-  std::vector<SensorReading> merged = inference.notification;
-  for (const auto& e : d.steps[idx(asked)].effect) {
-    auto it = std::find_if(merged.begin(), merged.end(), [&](const SensorReading& r) { return r.attribute == e.attribute; });
-    if (it != merged.end()) it->value = e.value;
-    else merged.push_back({e.attribute, e.value});
+  // Infer the step again: the prior now reflects the reweighted explanations.
+  // A "yes" is taken as the person's word that `asked` happened: its effects
+  // are folded into the readings (a missed sensor update is repaired).
+  std::vector<SensorReading> readings = inference.notification;
+  if (*answer == Answer::yes) {
+    for (const auto& e : belief.domain().steps[idx(asked)].effect) {
+      auto it = std::find_if(readings.begin(), readings.end(), [&](const SensorReading& r) { return r.attribute == e.attribute; });
+      if (it != readings.end()) it->value = e.value;
+      else readings.push_back({e.attribute, e.value});
+    }
   }
-  const StepInference again = belief.infer(merged);
-  if (again.wrong_step_suspected) belief.complete_as_wrong_step(again);
-  else belief.complete(again);
+  StepInference again = belief.infer(readings);
+  if (again.wrong_step_suspected) {
+    belief.complete_as_wrong_step(again);
+    return;
+  }
+  // The answer's likelihood for each candidate step, as in the paper's table.
+  double total = 0.0;
+  for (std::size_t i = 0; i < again.candidates.size(); ++i) {
+    const bool is_asked = again.candidates[i] == asked;
+    const bool consistent = (used == Answer::yes) == is_asked;
+    again.posterior[i] *= consistent ? model.consistent : model.inconsistent;
+    total += again.posterior[i];
+  }
+  if (belief.config().normalise_posterior && total > 0.0)
+    for (auto& p : again.posterior) p /= total;
+  belief.complete(again);
 }
 
 namespace {

@@ -193,11 +193,13 @@ StepInference Recognizer::reinfer(std::vector<SensorReading> notification) const
   StepInference out;
   out.notification = std::move(notification);
   std::vector<double> prior(d.steps.size(), 0.0);
+  std::vector<double> pending(d.steps.size(), 0.0);
   std::vector<bool> candidate(d.steps.size(), false);
   // §2.4: pending-set mass plus a chance for every unstarted goal to begin.
   for (const auto& e : explanations_) {
     for (const auto& p : e.pending) {
       prior[idx(p.step)] += p.weight;
+      pending[idx(p.step)] += p.weight;
       candidate[idx(p.step)] = true;
     }
     for (std::size_t g = 0; g < d.goals.size(); ++g) {
@@ -211,20 +213,26 @@ StepInference Recognizer::reinfer(std::vector<SensorReading> notification) const
     }
   }
   double explained = 0.0;
-  double best_prior = -1.0;
+  double best_prior = -1.0, best_pending = -1.0;
   for (std::size_t s = 0; s < d.steps.size(); ++s) {
     if (!candidate[s]) continue;
     const double lr = likelihood_ratio(static_cast<StepId>(s));
     out.candidates.push_back(static_cast<StepId>(s));
     out.prior.push_back(prior[s]);
+    out.pending_mass.push_back(pending[s]);
     out.likelihood_ratio.push_back(lr);
     out.posterior.push_back(prior[s] * lr);
     explained += prior[s] * lr;
     if (prior[s] > best_prior) {
       best_prior = prior[s];
+      out.highest_prior = static_cast<StepId>(s);
+    }
+    if (pending[s] > best_pending) {
+      best_pending = pending[s];
       out.most_expected = static_cast<StepId>(s);
     }
   }
+  if (!(best_pending > 0.0)) out.most_expected = out.highest_prior;
   out.other_happen = 1.0 - explained;
   if (config_.normalise_posterior && explained > 0.0)
     for (auto& p : out.posterior) p /= explained;
@@ -651,12 +659,14 @@ void Recognizer::repair_wrong_step(const StepInference& inf) {
       }
   }
 
+  double mass = 0.0;  // scores are shares of the explanations' total mass
+  for (const auto& e : explanations_) mass += e.probability;
   for (std::size_t a = 0; a < d.attributes.size(); ++a) {
     const auto n = d.attributes[a].values.size();
     for (std::size_t v = 0; v < n; ++v) {
       const std::size_t k = idx(d.value_offset[a]) + v;
       if (!proposed[k]) continue;
-      const double s = std::clamp(score[k], 0.0, 1.0);
+      const double s = std::clamp(mass > 0.0 ? score[k] / mass : 0.0, 0.0, 1.0);
       if (config_.repair_threshold && !(s > *config_.repair_threshold)) continue;
       double* m = marginals_.data() + d.value_offset[a];
       double others = 0.0;

@@ -70,8 +70,9 @@ struct PlanResult {
   int simulations = 0;
 };
 
-// The candidate questions of a step: its candidates ranked by prior (most
-// expected first; ties in domain order), at most `max_questions`.
+// The candidate questions of a step: its candidates ranked by pending-set
+// mass, then prior (most expected first; ties in domain order), at most
+// `max_questions`.
 std::vector<StepId> ranked_questions(const StepInference& inference, int max_questions);
 
 // Folds an answer (or none) into the belief and completes the held step

@@ -34,11 +34,13 @@ struct StepInference {
   std::vector<SensorReading> notification;  // the readings of this step
   std::vector<StepId> candidates;           // steps with prior mass, domain order
   std::vector<double> prior;                // per candidate, unnormalised (§2.4)
+  std::vector<double> pending_mass;         // per candidate: the pending-set part of the prior
   std::vector<double> likelihood_ratio;     // per candidate (§2.5)
   std::vector<double> posterior;            // per candidate (§2.6)
   double other_happen = 0.0;                // 1 - sum prior * LR
   bool wrong_step_suspected = false;        // other_happen > threshold
-  StepId most_expected = 0;                 // argmax of the prior (first in domain order)
+  StepId highest_prior = 0;                 // argmax of the prior (research code: highest_action_PS)
+  StepId most_expected = 0;                 // argmax of the pending mass (else of the prior): what the belief expected
   double posterior_of(StepId s) const;
   double prior_of(StepId s) const;
 };
@@ -75,12 +77,19 @@ class Recognizer {
   // Second half, forcing the wrong-step path (e.g. the person denied the step).
   void complete_as_wrong_step(const StepInference& inference);
 
-  // Multiplies every explanation's probability by factor(explanation); used by
-  // the answer update (before complete()). Weights inside pending sets follow.
+  // Multiplies every explanation's probability by factor(explanation) and
+  // renormalises (a Bayes update: the answer update, before complete()).
+  // Renormalising keeps the absolute delete trigger and the repair scores
+  // meaningful after a strong answer. Weights inside pending sets follow.
   template <class F>
   void scale_explanations(F&& factor) {
+    double total = 0.0;
     for (auto& e : explanations_) {
       e.probability *= factor(static_cast<const Explanation&>(e));
+      total += e.probability;
+    }
+    for (auto& e : explanations_) {
+      if (total > 0.0) e.probability /= total;
       reset_pending_weights(e);
     }
   }
