@@ -120,6 +120,7 @@ class D4grModel {
 
   State sample_root(Rng& rng) const {
     State s{root_.sampled(rng, config_.belief_explanations), inference_, {}, -1, true};
+    s.belief.set_max_explanations(config_.simulated_explanation_cap);
     // Which step did the person just take? Explained by the sensors with mass
     // 1 - otherHappen; otherwise an expected step whose sensors missed, or a mistake.
     const double other = std::clamp(inference_.other_happen, 0.0, 1.0);

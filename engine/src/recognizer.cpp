@@ -281,6 +281,8 @@ std::vector<double> Recognizer::branch_probabilities(MethodId m) const {
 void Recognizer::update_net(TaskNet& net) const {
   const Domain& d = *domain_;
   TaskTree& tree = net.tree;
+  net.open_tasks.clear();
+  net.pending_union.clear();
   const auto order = tree.preorder();
   for (auto it = order.rbegin(); it != order.rend(); ++it) {
     TreeNode& n = tree.node(*it);
@@ -346,6 +348,11 @@ void Recognizer::update_net(TaskNet& net) const {
         const TreeNode& n = t.node(leaf);
         if (n.ready && !n.complete && d.is_step(n.task) && !contains(dec.pending, n.task)) dec.pending.push_back(n.task);
       }
+      t.for_each_preorder([&](NodeIndex i) {
+        const TreeNode& n = t.node(i);
+        if (!n.complete && n.ready) net.open_tasks.push_back(n.task);
+      });
+      net.pending_union.insert(net.pending_union.end(), dec.pending.begin(), dec.pending.end());
       dec.tree = std::move(t);
       net.decompositions.push_back(std::move(dec));
       continue;
@@ -361,6 +368,10 @@ void Recognizer::update_net(TaskNet& net) const {
         copy.add_child(expandable, subs[k].task, static_cast<std::int16_t>(k), subs[k].after.empty());
       queue.emplace_back(std::move(copy), factor * probs[b]);
     }
+  }
+  for (auto* list : {&net.open_tasks, &net.pending_union}) {
+    std::sort(list->begin(), list->end());
+    list->erase(std::unique(list->begin(), list->end()), list->end());
   }
 }
 
@@ -698,6 +709,12 @@ void Recognizer::finish_step() {
     summary_.wrong_step_handled = wrong_step_handled_;
     return;
   }
+  if (config_.max_explanations > 0 && explanations_.size() > static_cast<std::size_t>(config_.max_explanations)) {
+    // Keep the K most probable (stable: ties keep their order).
+    std::stable_sort(explanations_.begin(), explanations_.end(),
+                     [](const Explanation& a, const Explanation& b) { return a.probability > b.probability; });
+    explanations_.resize(static_cast<std::size_t>(config_.max_explanations));
+  }
   double total = 0.0;
   for (const auto& e : explanations_) total += e.probability;
   if (total > 0.0)
@@ -708,8 +725,7 @@ void Recognizer::finish_step() {
     if (e.pending_stale) {
       std::fill(mark.begin(), mark.end(), false);
       for (const auto& net : e.forest)
-        for (const auto& dec : net->decompositions)
-          for (auto s : dec.pending) mark[idx(s)] = true;
+        for (auto s : net->pending_union) mark[idx(s)] = true;
       if (std::find(mark.begin(), mark.end(), true) == mark.end()) {
         for (std::size_t g = 0; g < d.goals.size(); ++g)
           if (!(e.ongoing & (std::uint64_t{1} << g)))
@@ -725,20 +741,22 @@ void Recognizer::finish_step() {
 
   summary_.goal_probability.assign(d.goals.size(), 0.0);
   summary_.next_step_probability.assign(d.steps.size(), 0.0);
-  std::vector<bool> tag(idx(d.task_count()), false);
+  // Each explanation adds its mass once per open task (§2.12); a stamp per task
+  // avoids clearing a table for every explanation.
+  std::vector<std::size_t> stamp(idx(d.task_count()), 0);
+  std::vector<double> mass(idx(d.task_count()), 0.0);
+  std::size_t k = 0;
   for (const auto& e : explanations_) {
-    std::fill(tag.begin(), tag.end(), false);
+    ++k;
     for (const auto& net : e.forest)
-      for (const auto& dec : net->decompositions)
-        for (auto i : dec.tree.preorder()) {
-          const TreeNode& n = dec.tree.node(i);
-          if (!n.complete && n.ready) tag[idx(n.task)] = true;
+      for (auto t : net->open_tasks)
+        if (stamp[idx(t)] != k) {
+          stamp[idx(t)] = k;
+          mass[idx(t)] += e.probability;
         }
-    for (std::size_t s = 0; s < d.steps.size(); ++s)
-      if (tag[s]) summary_.next_step_probability[s] += e.probability;
-    for (std::size_t g = 0; g < d.goals.size(); ++g)
-      if (tag[idx(d.task_of_method(d.goals[g]))]) summary_.goal_probability[g] += e.probability;
   }
+  for (std::size_t s = 0; s < d.steps.size(); ++s) summary_.next_step_probability[s] = mass[s];
+  for (std::size_t g = 0; g < d.goals.size(); ++g) summary_.goal_probability[g] = mass[idx(d.task_of_method(d.goals[g]))];
   summary_.explanation_count = explanations_.size();
   summary_.wrong_step_handled = wrong_step_handled_;
   summary_.bad_sensors = bad_sensors_;

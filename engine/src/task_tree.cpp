@@ -60,34 +60,25 @@ void TaskTree::remove_children(NodeIndex i) {
 }
 
 NodeIndex TaskTree::find(TaskId task) const {
-  for (auto i : preorder())
-    if (node(i).task == task) return i;
-  return no_node;
+  NodeIndex found = no_node;
+  for_each_preorder([&](NodeIndex i) {
+    if (found == no_node && node(i).task == task) found = i;
+  });
+  return found;
 }
 
 std::vector<NodeIndex> TaskTree::preorder() const {
   std::vector<NodeIndex> out;
-  if (root_ == no_node) return out;
   out.reserve(nodes_.size());
-  // Walk the linked tree without a stack: down to the first child, else to the
-  // next sibling, else up until an ancestor has one.
-  NodeIndex i = root_;
-  while (i != no_node) {
-    out.push_back(i);
-    if (node(i).first_child != no_node) {
-      i = node(i).first_child;
-      continue;
-    }
-    while (i != no_node && i != root_ && node(i).next_sibling == no_node) i = node(i).parent;
-    i = (i == no_node || i == root_) ? no_node : node(i).next_sibling;
-  }
+  for_each_preorder([&](NodeIndex i) { out.push_back(i); });
   return out;
 }
 
 std::vector<NodeIndex> TaskTree::leaves() const {
   std::vector<NodeIndex> out;
-  for (auto i : preorder())
+  for_each_preorder([&](NodeIndex i) {
     if (node(i).first_child == no_node) out.push_back(i);
+  });
   return out;
 }
 

@@ -33,6 +33,8 @@ struct RecognitionConfig {
   double bad_sensor_below = 0.5;        // reliability below this: a bad sensor
   bool ignore_half_reliability = false; // W: 0.5 marks a missing sensor, never bad
   double likelihood_fallback = 0.001;   // LR when H + N = 0 (the delete trigger in F)
+  int max_explanations = 0;             // keep only the most probable K after a step (0: all);
+                                        // the planner caps its simulated beliefs with it
 
   static RecognitionConfig paper() { return {}; }
   static RecognitionConfig wang2017() {

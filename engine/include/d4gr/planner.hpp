@@ -60,7 +60,8 @@ struct PlannerConfig {
   double mistake_probability = 0.05;       // person takes a random step
   double mistake_share = 0.3;              // of the otherHappen mass: a real mistake
   double answer_accuracy = 0.99;           // the paper's language table
-  int belief_explanations = 1;             // explanations kept in a simulated belief
+  int belief_explanations = 1;             // explanations sampled into a simulated belief
+  int simulated_explanation_cap = 4;       // most probable explanations a simulated belief keeps per step
 };
 
 struct PlanResult {

@@ -98,6 +98,8 @@ class Recognizer {
   // A copy holding at most `count` explanations drawn in proportion to their
   // probability (without replacement), renormalised: a planner's sampled state.
   Recognizer sampled(Rng& rng, int count) const;
+  // Caps the explanations kept after each later step (see RecognitionConfig).
+  void set_max_explanations(int k) { config_.max_explanations = k; }
   const StepSummary& summary() const { return summary_; }
 
   // World belief and sensors.

@@ -55,6 +55,20 @@ class TaskTree {
   NodeIndex find(TaskId task) const;  // first live node with this task, or no_node
   // Live nodes in depth-first pre-order, children in slot order.
   std::vector<NodeIndex> preorder() const;
+  // The same walk without allocating: f(NodeIndex) for every live node.
+  template <class F>
+  void for_each_preorder(F&& f) const {
+    NodeIndex i = root_;
+    while (i != no_node) {
+      f(i);
+      if (node(i).first_child != no_node) {
+        i = node(i).first_child;
+        continue;
+      }
+      while (i != no_node && i != root_ && node(i).next_sibling == no_node) i = node(i).parent;
+      i = (i == no_node || i == root_) ? no_node : node(i).next_sibling;
+    }
+  }
   std::vector<NodeIndex> leaves() const;
   int depth(NodeIndex i) const;
   // The sibling in the same branch occupying `slot`, or no_node.
@@ -87,6 +101,9 @@ struct TaskNet {
   std::vector<Decomposition> decompositions;
   std::vector<StepId> executed;       // steps executed in this goal, in order
   std::vector<EffectRecord> effects;  // effect summary of `executed`, by attribute
+  // Derived from the decompositions once, since nets are shared and immutable:
+  std::vector<TaskId> open_tasks;     // ready, incomplete tasks of any decomposition (sorted, §2.12)
+  std::vector<StepId> pending_union;  // union of the decompositions' pending steps (sorted, §2.11)
 };
 
 using TaskNetPtr = std::shared_ptr<const TaskNet>;
