@@ -66,7 +66,8 @@ test('replayed items after a resume are ignored', () => {
   const before = JSON.stringify({ q: m.question, n: m.items.length, s: m.series.length });
   assert.equal(applyAll(m, items.slice(2)), 0);
   assert.equal(JSON.stringify({ q: m.question, n: m.items.length, s: m.series.length }), before);
-  assert.equal(m.series.length, 2);
+  assert.equal(m.series.length, 1, 'the belief after the answer replaces its step\'s point');
+  assert.equal(m.series[0].seq, 5);
   assert.equal(m.lastSeq, 5);
 });
 

@@ -28,7 +28,7 @@ const ui = {
   tree: $('tree'), timeline: $('timeline'),
   sim: {
     form: $('sim-form'), domain: $('sim-domain'), scenario: $('sim-scenario'), reliability: $('sim-reliability'),
-    seed: $('sim-seed'), delay: $('sim-delay'), user: $('sim-user'), target: $('sim-target'), token: $('sim-token'),
+    seed: $('sim-seed'), policy: $('sim-policy'), delay: $('sim-delay'), user: $('sim-user'), target: $('sim-target'), token: $('sim-token'),
     answer: $('sim-answer'), play: $('sim-play'), stop: $('sim-stop'), log: $('sim-log'),
   },
 };
@@ -284,9 +284,11 @@ function render() {
 
   // Warning.
   if (m.warning) {
-    const what = m.warning.text || stepText(state.index, m.warning.step) || 'a step';
+    const what = m.warning.text || (m.warning.step ? stepText(state.index, m.warning.step) : null);
     ui.warning.hidden = false;
-    ui.warning.textContent = `⚠ Wrong step suspected: “${what}” does not fit the task. The person may need help.`;
+    ui.warning.textContent = what
+      ? `⚠ Wrong step suspected: “${what}” does not fit the task. The person may need help.`
+      : '⚠ Wrong step suspected: the last action does not fit any expected step. The person may need help.';
   } else {
     ui.warning.hidden = true;
     ui.warning.textContent = '';
@@ -326,7 +328,7 @@ function renderTimeline() {
   for (const item of m.items) {
     if (item.seq <= state.timelineSeq) continue;
     state.timelineSeq = item.seq;
-    const wrong = item.kind === 'belief' && item.payload?.current_step?.wrong_step_suspected;
+    const wrong = item.kind === 'belief' && item.wrongStep;
     if (item.kind === 'belief' && !wrong) continue;  // beliefs are charted, not listed
     const d = describe(item, sensorText);
     const li = document.createElement('li');
@@ -392,7 +394,7 @@ async function setupSimulator() {
         if (!state.selected || state.session?.domain !== scenario.domain) throw new Error('The selected session is not of this scenario’s domain.');
         id = state.selected;
       } else {
-        const created = await writer.createSession({ user_id: sim.user.value.trim() || 'demo', domain: scenario.domain, sensor_reliability: reliability, seed });
+        const created = await writer.createSession({ user_id: sim.user.value.trim() || 'demo', domain: scenario.domain, policy: sim.policy.value, sensor_reliability: reliability, seed });
         id = sessionId(created);
         simLog(`Created session ${id} for ${created.user_id ?? sim.user.value}.`);
         await refreshList().catch(() => {});

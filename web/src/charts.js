@@ -45,6 +45,9 @@ export function goalChart(canvas) {
       chart.data.labels = goals.map((g) => g.text || g.goal);
       chart.data.datasets[0].data = goals.map((g) => Math.round((g.probability || 0) * 1000) / 10);
       chart.update('none');
+      // What the chart shows, readable by tests and tools.
+      canvas.dataset.labels = JSON.stringify(chart.data.labels);
+      canvas.dataset.values = JSON.stringify(chart.data.datasets[0].data);
       canvas.setAttribute('aria-label', 'Goal probabilities: ' +
         (goals.length ? goals.map((g) => `${g.text || g.goal} ${Math.round((g.probability || 0) * 100)}%`).join(', ') : 'no data yet'));
     },
@@ -81,6 +84,7 @@ export function entropyChart(canvas) {
       chart.data.datasets[0].data = series.map((s) => (s.entropy == null ? null : Math.round(s.entropy * 1000) / 1000));
       chart.data.datasets[1].data = series.map((s) => (s.top == null ? null : Math.round(s.top * 1000) / 10));
       chart.update('none');
+      canvas.dataset.points = String(series.length);
       const last = series[series.length - 1];
       canvas.setAttribute('aria-label', last
         ? `Belief over ${series.length} updates; now entropy ${last.entropy?.toFixed(2)} bits, top goal ${Math.round((last.top || 0) * 100)}%`

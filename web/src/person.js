@@ -58,6 +58,8 @@ ui.form.addEventListener('submit', (e) => {
 });
 
 ui.signout.addEventListener('click', () => {
+  // The person may tap it by mistake; signing in again needs the code card.
+  if (!window.confirm('Sign out of this phone? You will need your code to come back.')) return;
   saveToken(TOKEN_KEY, null);
   state.api = null;
   showSignin();
@@ -225,19 +227,19 @@ if (Recognition) {
   ui.speak.hidden = false;
   let rec = null;
   ui.speak.addEventListener('click', () => {
-    if (rec) { rec.abort(); rec = null; ui.speak.lastChild.textContent = ' Say it'; return; }
+    if (rec) { rec.abort(); rec = null; ui.speak.textContent = 'Say your answer'; return; }
     rec = new Recognition();
     rec.lang = document.documentElement.lang || 'en';
     rec.interimResults = false;
     rec.maxAlternatives = 1;
-    ui.speak.lastChild.textContent = ' Listening… (tap to stop)';
+    ui.speak.textContent = 'Listening… (tap to stop)';
     rec.onresult = (ev) => {
       const said = ev.results[0][0].transcript.trim();
       ui.heard.textContent = `I heard: “${said}”`;
       if (said) answer(said);
     };
     rec.onerror = () => { ui.heard.textContent = 'I did not catch that. You can tap Yes or No.'; };
-    rec.onend = () => { rec = null; ui.speak.lastChild.textContent = ' Say it'; };
+    rec.onend = () => { rec = null; ui.speak.textContent = 'Say your answer'; };
     rec.start();
   });
 }

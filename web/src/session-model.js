@@ -94,14 +94,19 @@ export function applyItem(m, item) {
         if (!oq) m.question = null;
         else if (!m.question || m.question.step !== oq.step) m.question = { step: oq.step, text: oq.text, seq: item.seq };
       }
+      // One point per time step: a belief after an answer (same step) replaces
+      // that step's point.
       const goals = goalsOf(b);
-      m.series.push({
+      const point = {
         seq: item.seq,
         step: typeof b.step === 'number' ? b.step : m.series.length + 1,
         entropy: typeof b.entropy === 'number' ? b.entropy : null,
         top: goals.length ? goals[0].probability : null,
         topGoal: goals.length ? goals[0].goal : null,
-      });
+      };
+      const lastPoint = m.series[m.series.length - 1];
+      if (lastPoint && lastPoint.step === point.step) m.series[m.series.length - 1] = point;
+      else m.series.push(point);
       // The belief right after a sensor event says which step that event was;
       // a belief after an answer repeats the same candidates, so only the
       // first one marks the tree.
@@ -115,7 +120,10 @@ export function applyItem(m, item) {
           m.steps.set(cand.step, { state: wrong ? 'wrong' : 'likely', seq: item.seq });
         }
       }
-      if (fresh && wrong) m.warning = { seq: item.seq, step: cand?.step ?? null, text: cand?.text ?? null };
+      if (fresh && wrong) {
+        m.warning = { seq: item.seq, step: cand?.step ?? null, text: cand?.text ?? null };
+        item.wrongStep = true;  // the timeline marks this item
+      }
       else if (fresh && b.current_step) m.warning = null;
       break;
     }

@@ -87,7 +87,12 @@ export async function play({ api, sessionId, domain, scenario, reliability, seed
     const seen = Object.keys(readings).length;
     log(`Step ${i + 1}/${steps.length}: ${domain.steps.get(truth)?.text || truth}` +
         (steps[i].wrong ? ' (a wrong step)' : '') +
-        (seen ? ` — sensors: ${Object.entries(readings).map(([k, v]) => `${k}=${v}`).join(', ')}` : ' — no sensor saw it'));
+        (seen ? ` — sensors: ${Object.entries(readings).map(([k, v]) => `${k}=${v}`).join(', ')}` : ' — no sensor saw it, nothing is sent'));
+    if (!seen) {
+      // Every sensor missed the update: to the server, nothing happened.
+      if (i + 1 < steps.length) await sleep(delayMs, signal);
+      continue;
+    }
     let reply;
     try {
       reply = await api.event(sessionId, readings);

@@ -62,8 +62,17 @@ function el(tag, attrs = {}, ...children) {
 // Renders into `root`. `model` is a session model (session-model.js);
 // `goalProb` maps goal name -> probability.
 export function renderTaskTree(root, index, model) {
-  // Keep the caregiver's own open/closed choices across updates.
-  const wasOpen = new Map([...root.querySelectorAll('details.goal')].map((d) => [d.dataset.goal, d.open]));
+  // The most likely goal is open; the caregiver's own open/closed choices
+  // (a click or Enter on a goal's summary) win and are kept across updates.
+  if (!root.d4grChoices) {
+    root.d4grChoices = new Map();
+    root.addEventListener('click', (e) => {
+      const summary = e.target.closest('summary');
+      const det = summary?.parentElement;
+      if (det?.classList.contains('goal')) root.d4grChoices.set(det.dataset.goal, !det.open);
+    });
+  }
+  const wasOpen = root.d4grChoices;
   root.replaceChildren();
   if (!index || !index.goals.length) {
     root.append(el('p', {}, 'The task tree appears when the domain is loaded.'));
@@ -112,7 +121,7 @@ export function renderTaskTree(root, index, model) {
 
   for (const g of index.goals) {
     const p = goalProb.get(g.name);
-    const det = el('details', { class: 'goal', open: wasOpen.get(g.name) ?? true, 'data-goal': g.name });
+    const det = el('details', { class: 'goal', open: wasOpen.get(g.name) ?? (!topGoal || g.name === topGoal), 'data-goal': g.name });
     det.append(
       el('summary', {},
         el('span', { class: 'goal-text' }, g.text || g.name),
