@@ -78,7 +78,10 @@ void websocket_session::on_read(error_code ec, std::size_t) {
     state_->leave(this);
     idle_timer_.cancel();
     kill_timer_.cancel();
-    if (ec != websocket::error::closed)
+    if (ec == websocket::error::message_too_big)
+      state_->log.info("websocket message too big: closed with 1009",
+                       {{"session_id", plan_.session->id()}, {"limit", state_->config.limits.ws_max_message_bytes}});
+    else if (ec != websocket::error::closed)
       state_->log.debug("websocket ended", {{"session_id", plan_.session->id()}, {"error", ec.message()}});
     return;
   }
@@ -225,8 +228,11 @@ void websocket_session::on_idle_timer(error_code ec) {
   if (ec || closing_) return;
   const auto idle = std::chrono::seconds(state_->config.limits.ws_idle_timeout_s);
   const auto quiet = std::chrono::steady_clock::now() - last_activity_;
-  if (quiet >= idle) return begin_close(1001, "idle timeout: no message or pong for " +
-                                                  std::to_string(state_->config.limits.ws_idle_timeout_s) + " s");
+  if (quiet >= idle) {
+    state_->log.info("websocket idle timeout", {{"session_id", plan_.session->id()}, {"request_id", plan_.request_id}});
+    return begin_close(1001, "idle timeout: no message or pong for " +
+                                 std::to_string(state_->config.limits.ws_idle_timeout_s) + " s");
+  }
   if (quiet >= idle / 2 && !ping_outstanding_ && !close_after_queue_) {
     ping_outstanding_ = true;
     ws_.async_ping({}, [self = shared_from_this()](error_code e) {

@@ -1,0 +1,120 @@
+// Test harness of the server tests: the real d4gr-server binary as a child
+// process on 127.0.0.1 (ephemeral port, read from --port-file), and a real
+// Beast HTTP / WebSocket client. Everything waits by polling with a deadline;
+// nothing sleeps to synchronise.
+#pragma once
+
+#include <sys/types.h>
+
+#include <chrono>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace d4gr::test {
+
+using nlohmann::json;
+
+// Runs a command to completion; its stdout.
+struct command_result {
+  int exit_code = -1;
+  std::string out;
+};
+command_result run_command(const std::vector<std::string>& argv);
+
+class server_process {
+ public:
+  // A fresh temporary directory with its own database.
+  server_process();
+  ~server_process();  // kills the server if still running, removes the directory
+
+  const std::string& dir() const { return dir_; }
+  std::string db() const { return dir_ + "/d4gr.db"; }
+  std::string log_path() const { return dir_ + "/server.log"; }
+
+  // `d4gr-server token create` on this database; the printed secret.
+  std::string create_token(const std::string& scope, const std::vector<std::string>& users = {});
+
+  // Starts `d4gr-server serve` with the test defaults plus `extra` flags and
+  // waits until /readyz answers. Returns false (with the log) on failure.
+  bool start(const std::vector<std::string>& extra = {});
+  void kill_hard();             // SIGKILL, then reaps
+  int terminate(std::chrono::seconds deadline = std::chrono::seconds(20));  // SIGTERM; exit code
+  bool running() const { return pid_ > 0; }
+  unsigned short port() const { return port_; }
+  std::string log() const;
+
+ private:
+  std::string dir_;
+  pid_t pid_ = -1;
+  unsigned short port_ = 0;
+  int starts_ = 0;
+};
+
+struct http_result {
+  int status = 0;
+  std::map<std::string, std::string> headers;  // lower-case names
+  std::string body;
+  json json_body() const;
+  std::string header(const std::string& name) const;
+};
+
+// One keep-alive HTTP/1.1 connection.
+class http_client {
+ public:
+  explicit http_client(unsigned short port);
+  ~http_client();
+  http_result request(const std::string& method, const std::string& target, const std::string& body = {},
+                      const std::string& token = {}, const std::map<std::string, std::string>& headers = {});
+  http_result get(const std::string& target, const std::string& token) { return request("GET", target, {}, token); }
+  http_result post(const std::string& target, const json& body, const std::string& token) {
+    return request("POST", target, body.dump(), token);
+  }
+
+ private:
+  struct impl;
+  std::unique_ptr<impl> impl_;
+};
+
+// One WebSocket connection.
+class ws_client {
+ public:
+  // Connects and upgrades; `token` goes in Sec-WebSocket-Protocol as bearer.<token>
+  // (or as access_token in the query when `query_token`).
+  ws_client(unsigned short port, const std::string& target, const std::string& token, bool query_token = false);
+  ~ws_client();
+  bool connected() const;
+  int handshake_status() const;  // the HTTP status when the upgrade was refused
+  void send(const json& frame);
+  void send_text(const std::string& text);
+  // The next text frame, or nullopt on timeout / close (then close_code()).
+  std::optional<json> read(std::chrono::milliseconds timeout = std::chrono::milliseconds(10000));
+  int close_code() const;
+  std::string close_reason() const;
+  std::string last_error() const;  // why the last read ended
+  void close();       // a clean close handshake
+  void drop();        // cut the TCP connection without a close frame
+
+ private:
+  struct impl;
+  std::unique_ptr<impl> impl_;
+};
+
+// Polls `cond` until it holds or the deadline passes.
+template <class F>
+bool eventually(F&& cond, std::chrono::milliseconds deadline = std::chrono::milliseconds(10000)) {
+  const auto end = std::chrono::steady_clock::now() + deadline;
+  while (std::chrono::steady_clock::now() < end) {
+    if (cond()) return true;
+    struct timespec ts{0, 5'000'000};
+    nanosleep(&ts, nullptr);  // polling interval, not a synchronisation
+  }
+  return cond();
+}
+
+}  // namespace d4gr::test
