@@ -734,22 +734,37 @@ components:
         question: {$ref: '#/components/schemas/Question'}
         instruction: {$ref: '#/components/schemas/Instruction'}
 
-    EventReply:
+    StepReplyBase:
       type: object
-      required: [decision, step_completed, closed_unanswered]
+      required: [session_id, seq, last_seq, belief]
       properties:
-        decision: {$ref: '#/components/schemas/Decision'}
-        step_completed: {type: boolean}
-        closed_unanswered: {type: boolean, description: the event closed an open question unanswered}
+        session_id: {type: string}
+        seq: {type: integer, minimum: 1, description: the seq of this input in the session's log}
+        last_seq: {type: integer, minimum: 1, description: the seq of the last item this step logged (its belief)}
+        belief:
+          description: the belief after this step, with the world marginals (as GET /belief)
+          $ref: '#/components/schemas/Belief'
+
+    EventReply:
+      allOf:
+        - $ref: '#/components/schemas/StepReplyBase'
+        - type: object
+          required: [decision, step_completed, closed_unanswered]
+          properties:
+            decision: {$ref: '#/components/schemas/Decision'}
+            step_completed: {type: boolean}
+            closed_unanswered: {type: boolean, description: the event closed an open question unanswered}
 
     SpeechReply:
-      type: object
-      required: [answer, applied, decision, step_completed]
-      properties:
-        answer: {type: string, enum: ['yes', 'no', unclear]}
-        applied: {type: boolean, description: false when no question was open}
-        decision: {$ref: '#/components/schemas/Decision'}
-        step_completed: {type: boolean}
+      allOf:
+        - $ref: '#/components/schemas/StepReplyBase'
+        - type: object
+          required: [answer, applied, decision, step_completed]
+          properties:
+            answer: {type: string, enum: ['yes', 'no', unclear]}
+            applied: {type: boolean, description: false when no question was open (the speech is logged and ignored)}
+            decision: {$ref: '#/components/schemas/Decision'}
+            step_completed: {type: boolean}
 
     Probability:
       type: object
@@ -975,7 +990,7 @@ components:
         time: {type: integer}
 
     WsAck:
-      description: a logged input (the payload's members plus type, input, seq, time)
+      description: a logged input - the logged payload's members (SensorLogged, SpeechLogged or EndLogged) plus type, input, seq, time
       allOf:
         - $ref: '#/components/schemas/WsFrameBase'
         - type: object
@@ -983,6 +998,10 @@ components:
           properties:
             type: {const: ack}
             input: {type: string, enum: [sensor, speech, end]}
+        - oneOf:
+            - $ref: '#/components/schemas/SensorLogged'
+            - $ref: '#/components/schemas/SpeechLogged'
+            - $ref: '#/components/schemas/EndLogged'
 
     WsQuestion:
       allOf:

@@ -198,7 +198,9 @@ test('the simulator plays a scenario with a wrong step into a new session', asyn
   assert.ok(id, 'a session is selected');
   const h = await history(id);
   const beliefs = h.filter((e) => e.kind === 'belief');
-  await until('every belief charted', async () => Number(await page.locator('#entropy-chart').getAttribute('data-points')) === beliefs.length);
+  // One point per time step (a belief after an answer updates its step's point).
+  const steps = new Set(beliefs.map((e) => e.payload.step)).size;
+  await until('every step charted', async () => Number(await page.locator('#entropy-chart').getAttribute('data-points')) === steps);
   assert.equal(h.filter((e) => e.kind === 'sensor').length, 8, 'case 7 has 8 steps, all seen at reliability 1');
   const suspected = beliefs.some((e) => e.payload.current_step?.wrong_step_suspected);
   if (suspected) assert.ok(await page.locator('#timeline li.is-wrong').count() >= 1);

@@ -9,7 +9,8 @@
 // does not select that protocol, as the access_token query parameter).
 //
 // Events: 'frame' (detail: the parsed message), 'status' (detail: 'connecting'
-// | 'online' | 'offline' | 'closed'), 'ended' (the session has ended), 'fatal'
+// | 'online' | 'offline' | 'closed'; 'online' means connected AND caught up:
+// every frame logged before the connection opened has been delivered), 'ended' (the session has ended), 'fatal'
 // (detail: the ApiError that makes retrying pointless: the token or the
 // session is gone).
 
@@ -117,7 +118,13 @@ export class SessionStream extends EventTarget {
     ws.onopen = () => {
       opened = true;
       this.attempt = 0;
-      this.setStatus('online');
+      // Not 'online' yet: the frames missed since `after` are still coming.
+      // The server answers a ping after everything it has queued for this
+      // connection, so its pong means "caught up".
+      this.syncId = 'sync' + this.nextId++;
+      ws.send(JSON.stringify({ type: 'ping', id: this.syncId }));
+      clearTimeout(this.timers.pong);
+      this.timers.pong = setTimeout(() => { if (this.ws === ws) ws.close(4002, 'no sync pong'); }, this.pongWithin);
       this.startKeepalive();
     };
     ws.onmessage = (e) => {
@@ -126,6 +133,11 @@ export class SessionStream extends EventTarget {
       try {
         frame = JSON.parse(e.data);
       } catch {
+        return;
+      }
+      if (frame.type === 'pong' && frame.id === this.syncId) {
+        this.syncId = null;
+        this.setStatus('online');
         return;
       }
       if (LOGGED.has(frame.type) && typeof frame.seq === 'number') {
