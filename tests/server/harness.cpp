@@ -173,6 +173,11 @@ int server_process::terminate(std::chrono::seconds deadline) {
     return -1;
   }
   pid_ = -1;
+  // A sanitizer report in the server is a failure even when it exits 0.
+  const std::string text = log();
+  if (text.find("WARNING: ThreadSanitizer") != std::string::npos || text.find("ERROR: AddressSanitizer") != std::string::npos ||
+      text.find("runtime error:") != std::string::npos)
+    return 99;
   return code;
 }
 
@@ -289,9 +294,14 @@ struct ws_client::impl {
   std::string last_error;
 };
 
-ws_client::ws_client(unsigned short port, const std::string& target, const std::string& token, bool query_token)
+ws_client::ws_client(unsigned short port, const std::string& target, const std::string& token, bool query_token,
+                     int receive_buffer)
     : impl_(std::make_unique<impl>()) {
   auto& s = beast::get_lowest_layer(impl_->ws);
+  if (receive_buffer > 0) {
+    s.socket().open(tcp::v4());
+    s.socket().set_option(net::socket_base::receive_buffer_size(receive_buffer));
+  }
   s.expires_after(std::chrono::seconds(10));
   bool done = false;
   beast::error_code result;

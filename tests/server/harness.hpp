@@ -44,7 +44,8 @@ class server_process {
   // waits until /readyz answers. Returns false (with the log) on failure.
   bool start(const std::vector<std::string>& extra = {});
   void kill_hard();             // SIGKILL, then reaps
-  int terminate(std::chrono::seconds deadline = std::chrono::seconds(20));  // SIGTERM; exit code
+  // SIGTERM; the exit code, or 99 when the server's log holds a sanitizer report.
+  int terminate(std::chrono::seconds deadline = std::chrono::seconds(20));
   bool running() const { return pid_ > 0; }
   unsigned short port() const { return port_; }
   std::string log() const;
@@ -86,7 +87,9 @@ class ws_client {
  public:
   // Connects and upgrades; `token` goes in Sec-WebSocket-Protocol as bearer.<token>
   // (or as access_token in the query when `query_token`).
-  ws_client(unsigned short port, const std::string& target, const std::string& token, bool query_token = false);
+  // `receive_buffer` > 0 shrinks the socket's receive buffer (a slow reader).
+  ws_client(unsigned short port, const std::string& target, const std::string& token, bool query_token = false,
+            int receive_buffer = 0);
   ~ws_client();
   bool connected() const;
   int handshake_status() const;  // the HTTP status when the upgrade was refused

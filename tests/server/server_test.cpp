@@ -516,6 +516,37 @@ TEST(ServerLimits, RateLimitIdleTimeoutAndSessionsPerUser) {
   EXPECT_EQ(srv.terminate(), 0);
 }
 
+TEST(ServerLimits, SlowReaderIsClosedAndTheSessionGoesOn) {
+  server_process srv;
+  const std::string alice = srv.create_token("device", {"alice"});
+  ASSERT_TRUE(srv.start({"--events-per-second", "10000", "--events-burst", "10000", "--ws-queue-messages", "16"}))
+      << srv.log();
+  http_client c(srv.port());
+  const std::string id = c.post("/v1/sessions", {{"domain", "kitchen"}, {"policy", "htn"}}, alice).json_body()["id"];
+  ws_client slow(srv.port(), "/v1/sessions/" + id + "/ws", alice, false, /*receive_buffer=*/2048);
+  ASSERT_TRUE(slow.connected());
+  slow.send({{"type", "ping"}});
+  ASSERT_TRUE(slow.read());  // attached; from now on it reads nothing
+  const auto steps = case11().steps;
+  // The session keeps serving while its watcher stalls; the watcher is dropped, not buffered.
+  for (int i = 0; i < 400 && srv.log().find("slow reader closed") == std::string::npos; ++i)
+    ASSERT_EQ(c.post("/v1/sessions/" + id + "/events", {{"readings", readings_of(steps[static_cast<std::size_t>(i) % steps.size()].step)}}, alice)
+                  .status,
+              200);
+  EXPECT_TRUE(eventually([&] { return srv.log().find("slow reader closed") != std::string::npos; }));
+  EXPECT_TRUE(eventually([&] {
+    auto m = http_client(srv.port()).get("/metrics", "").body;
+    return m.find("d4gr_websocket_closed_slow_total 1") != std::string::npos;
+  }));
+  while (slow.read(std::chrono::seconds(10))) {
+  }
+  if (slow.close_code() != 0) {
+    EXPECT_EQ(slow.close_code(), 1008);
+  }
+  EXPECT_EQ(c.post("/v1/sessions/" + id + "/events", {{"readings", readings_of(steps[0].step)}}, alice).status, 200);
+  EXPECT_EQ(srv.terminate(), 0);
+}
+
 TEST(ServerDurability, SigkillMidLoadLosesNothingAcknowledged) {
   server_process srv;
   const std::string admin = srv.create_token("admin");
