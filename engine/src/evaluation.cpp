@@ -56,7 +56,11 @@ CaseResult evaluate_case(const std::shared_ptr<const Domain>& domain, const Scen
     double discount = 1.0, trial_reward = 0.0;
     for (const auto& truth : scenario.steps) {
       const auto readings = world.execute(truth.step);
-      const Oracle oracle{truth.step, session.belief().expected_next_steps()[static_cast<std::size_t>(truth.step)] > 0.0};
+      std::size_t watched = 0;
+      for (const auto& e : domain->steps[static_cast<std::size_t>(truth.step)].effect)
+        if (domain->attributes[static_cast<std::size_t>(e.attribute)].has_sensor) ++watched;
+      const Oracle oracle{truth.step, session.belief().expected_next_steps()[static_cast<std::size_t>(truth.step)] > 0.0,
+                          readings.size() >= watched};
       const double start = clock();
       const StepOutcome step = session.observe(readings, std::nullopt, oracle);
       if (step.decision.kind == DecisionKind::ask && step.decision.question) {

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <numeric>
+#include <span>
 
 #include "d4gr/pouct.hpp"
 
@@ -91,9 +92,35 @@ struct D4grState {
   Recognizer belief;
   StepInference inference;
   std::vector<ValueId> world;
-  StepId true_step = -1;  // -1: a step outside the belief
-  bool expected = true;
+  StepId true_step = -1;
+  bool expected = true;    // the true step was one the belief expected
+  bool needs_help = false; // a mistake, or a missed sensor update
 };
+
+// p(readings | step s happened) under the simulator's noise model: each effect
+// is reported with its sensor's reliability; a reading no effect explains is spurious.
+double readings_likelihood(const Recognizer& belief, StepId s, std::span<const SensorReading> readings, double spurious,
+                           bool* missed_any) {
+  const Domain& d = belief.domain();
+  double p = 1.0;
+  bool missed = false;
+  const auto& effects = d.steps[idx(s)].effect;
+  for (const auto& e : effects) {
+    const double r = belief.reliability(e.attribute);
+    if (r < 0.0) continue;  // not watched
+    const bool sensed = std::any_of(readings.begin(), readings.end(),
+                                    [&](const SensorReading& x) { return x.attribute == e.attribute && x.value == e.value; });
+    p *= sensed ? r : 1.0 - r;
+    missed = missed || !sensed;
+  }
+  for (const auto& x : readings) {
+    const bool explained = std::any_of(effects.begin(), effects.end(),
+                                       [&](const Effect& e) { return e.attribute == x.attribute && e.value == x.value; });
+    if (!explained) p *= spurious;
+  }
+  if (missed_any) *missed_any = missed;
+  return p;
+}
 
 class D4grModel {
  public:
@@ -103,39 +130,56 @@ class D4grModel {
             const AnswerModel& answers)
       : root_(root), inference_(inference), config_(config), reward_(reward), answers_(answers) {
     questions_ = ranked_questions(inference, config.max_questions);
-    double sum = 0.0;
-    for (double p : inference.prior) sum += p;
-    prior_share_.assign(inference.prior.begin(), inference.prior.end());
-    if (sum > 0.0)
-      for (auto& p : prior_share_) p /= sum;
-    double post = 0.0;
-    for (double p : inference.posterior) post += p;
-    posterior_share_.assign(inference.posterior.begin(), inference.posterior.end());
-    if (post > 0.0)
-      for (auto& p : posterior_share_) p /= post;
+    // What did the person just do? One of the candidates, weighted by the
+    // prior and by how well the step explains the readings, or a mistake.
+    const Domain& d = root.domain();
+    double prior_sum = 0.0;
+    for (double p : inference.prior) prior_sum += p;
+    for (std::size_t i = 0; i < inference.candidates.size(); ++i) {
+      bool missed = false;
+      const double lik = readings_likelihood(root, inference.candidates[i], inference.notification,
+                                             config.spurious_reading_probability, &missed);
+      const double share = prior_sum > 0.0 ? inference.prior[i] / prior_sum : 0.0;
+      root_weights_.push_back((1.0 - config.mistake_probability) * share * lik);
+      candidate_missed_.push_back(missed);
+    }
+    double mistake = 0.0;
+    for (std::size_t s = 0; s < d.steps.size(); ++s) {
+      const auto step = static_cast<StepId>(s);
+      const bool candidate = std::find(inference.candidates.begin(), inference.candidates.end(), step) != inference.candidates.end();
+      const double lik = candidate ? 0.0 : readings_likelihood(root, step, inference.notification, config.spurious_reading_probability, nullptr);
+      mistake_weights_.push_back(lik);
+      mistake += lik;
+    }
+    const auto others = static_cast<double>(d.steps.size() - inference.candidates.size());
+    root_weights_.push_back(others > 0.0 ? config.mistake_probability * mistake / others : 0.0);
   }
 
   const std::vector<StepId>& questions() const { return questions_; }
   int action_count() const { return 1 + static_cast<int>(questions_.size()); }
 
+  // P(the step went wrong) at the root, for reports and tests.
+  double help_probability() const {
+    double total = 0.0, help = 0.0;
+    for (std::size_t i = 0; i < root_weights_.size(); ++i) {
+      total += root_weights_[i];
+      if (i + 1 == root_weights_.size() || candidate_missed_[i]) help += root_weights_[i];
+    }
+    return total > 0.0 ? help / total : 0.0;
+  }
+
   State sample_root(Rng& rng) const {
-    State s{root_.sampled(rng, config_.belief_explanations), inference_, {}, -1, true};
+    State s{root_.sampled(rng, config_.belief_explanations), inference_, {}, -1, true, false};
     s.belief.set_max_explanations(config_.simulated_explanation_cap);
-    // Which step did the person just take? Explained by the sensors with mass
-    // 1 - otherHappen; otherwise an expected step whose sensors missed, or a mistake.
-    const double other = std::clamp(inference_.other_happen, 0.0, 1.0);
-    if (rng.uniform() < other) {
-      if (rng.uniform() < config_.mistake_share) {
-        s.expected = false;
-      } else {
-        const int i = rng.weighted(prior_share_);
-        if (i >= 0) s.true_step = inference_.candidates[idx(i)];
-        else s.expected = false;
-      }
+    const int i = rng.weighted(root_weights_);
+    if (i < 0 || idx(i) + 1 == root_weights_.size()) {
+      s.expected = false;
+      s.needs_help = true;
+      const int m = rng.weighted(mistake_weights_);
+      s.true_step = m < 0 ? -1 : static_cast<StepId>(m);
     } else {
-      const int i = rng.weighted(posterior_share_);
-      if (i >= 0) s.true_step = inference_.candidates[idx(i)];
-      else s.expected = false;
+      s.true_step = inference_.candidates[idx(i)];
+      s.needs_help = candidate_missed_[idx(i)];
     }
     const Domain& d = root_.domain();
     s.world.resize(d.attributes.size());
@@ -155,7 +199,8 @@ class D4grModel {
       const auto ranked = ranked_questions(s.inference, config_.max_questions);
       if (idx(action - 1) < ranked.size()) asked = ranked[idx(action - 1)];
     }
-    const bool wrong = !s.expected || s.inference.wrong_step_suspected;
+    const bool wrong = reward_.wrong_means == WrongMeans::needs_help ? s.needs_help
+                                                                     : (!s.expected || s.inference.wrong_step_suspected);
     Outcome out;
     out.reward = reward_.reward(wrong, action > 0, asked >= 0 && asked == s.true_step);
     std::optional<Answer> answer;
@@ -178,11 +223,15 @@ class D4grModel {
       s.expected = true;
     }
     std::vector<SensorReading> readings;
+    bool missed = false;
     for (const auto& e : d.steps[idx(next)].effect) {
       s.world[idx(e.attribute)] = e.value;
       const double r = s.belief.reliability(e.attribute);
-      if (r >= 0.0 && rng.uniform() < r) readings.push_back({e.attribute, e.value});
+      if (r < 0.0) continue;
+      if (rng.uniform() < r) readings.push_back({e.attribute, e.value});
+      else missed = true;
     }
+    s.needs_help = !s.expected || missed;
     s.inference = s.belief.infer(readings);
     s.true_step = next;
     return out;
@@ -197,8 +246,9 @@ class D4grModel {
   const RewardTable& reward_;
   const AnswerModel& answers_;
   std::vector<StepId> questions_;
-  std::vector<double> prior_share_;
-  std::vector<double> posterior_share_;
+  std::vector<double> root_weights_;   // per candidate, then one for "a mistake"
+  std::vector<bool> candidate_missed_;
+  std::vector<double> mistake_weights_;  // per domain step (0 for candidates)
 };
 
 }  // namespace

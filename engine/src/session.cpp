@@ -64,7 +64,9 @@ StepOutcome Session::observe(std::span<const SensorReading> readings, std::optio
   if (out.decision.kind == DecisionKind::inform) out.decision.kind = DecisionKind::wait;  // only after a "no"
   const bool asks = out.decision.kind == DecisionKind::ask && out.decision.question;
   if (oracle) {
-    const bool wrong = !oracle->expected || out.inference.wrong_step_suspected;
+    const bool wrong = config_.reward.wrong_means == WrongMeans::needs_help
+                           ? (!oracle->expected || !oracle->sensed_all)
+                           : (!oracle->expected || out.inference.wrong_step_suspected);
     out.reward = config_.reward.reward(wrong, asks, asks && out.decision.question->step == oracle->true_step);
   }
   if (asks) {

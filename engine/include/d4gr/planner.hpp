@@ -17,11 +17,20 @@
 //     step drawn from the belief's pending steps (a random step with
 //     probability `mistake_probability`), and each effect is sensed with the
 //     sensor's reliability.
-// Reward (RewardTable, default the paper's final code, §4.6): a step is
-// "wrong" when the true step was not expected or otherHappen passes the
-// threshold; +5 for asking about the true step then, -5 for asking about
-// another step, -5 for waiting through it, -10 for asking when all is well,
-// 0 for waiting when all is well.
+// Reward (RewardTable, default the paper's final code's values, §4.6): +5 for
+// asking about the true step when the step went wrong, -5 for asking about
+// another step then, -5 for waiting through it, -10 for asking when all is
+// well, 0 for waiting when all is well. What "went wrong" means is the
+// table's `wrong_means`:
+//   needs_help (default): the person made a mistake (a step the belief did not
+//     expect) or the sensors missed one of the step's effects — the two cases
+//     in which the recogniser goes astray without help. It is latent: the
+//     planner infers it from the readings with the sensor model (each effect
+//     is sensed with its reliability; a reading no candidate explains is
+//     spurious with `spurious_reading_probability`).
+//   other_happen (the research code): the step was not expected or
+//     otherHappen passed the threshold — observable, so asking always wins
+//     then and the policy reduces to the greedy one.
 //
 // Weak spots: the value of a question comes mostly from its immediate reward;
 // the future effect (a repaired belief) is estimated from few samples at the
@@ -38,7 +47,10 @@
 
 namespace d4gr {
 
+enum class WrongMeans { needs_help, other_happen };
+
 struct RewardTable {
+  WrongMeans wrong_means = WrongMeans::needs_help;
   double ask_true_when_wrong = 5.0;
   double ask_other_when_wrong = -5.0;
   double wait_when_wrong = -5.0;
@@ -58,7 +70,7 @@ struct PlannerConfig {
   double discount = 0.95;
   int max_questions = 3;                   // candidate questions: the k most expected steps
   double mistake_probability = 0.05;       // person takes a random step
-  double mistake_share = 0.3;              // of the otherHappen mass: a real mistake
+  double spurious_reading_probability = 0.01;  // a reading no effect of the step explains
   double answer_accuracy = 0.99;           // the paper's language table
   int belief_explanations = 1;             // explanations sampled into a simulated belief
   int simulated_explanation_cap = 4;       // most probable explanations a simulated belief keeps per step

@@ -65,7 +65,8 @@ struct AnswerOutcome {
 // Ground truth a simulator may pass in (never available to the planner).
 struct Oracle {
   StepId true_step = 0;
-  bool expected = true;  // the true step was in the belief's pending sets
+  bool expected = true;     // the true step was in the belief's pending sets
+  bool sensed_all = true;   // every effect of the true step was reported by its sensor
 };
 
 class Session {
