@@ -53,6 +53,14 @@ export default defineConfig({
   base: './',
   publicDir: false,
   plugins: [scenarios()],
+  // `npx vite` for development: the API (and its WebSocket) is proxied to a
+  // running server, so the pages stay same-origin as in production.
+  server: {
+    proxy: {
+      '/v1': { target: process.env.D4GR_API || 'http://127.0.0.1:8080', ws: true },
+      '/readyz': { target: process.env.D4GR_API || 'http://127.0.0.1:8080' },
+    },
+  },
   build: {
     outDir: 'dist',
     emptyOutDir: true,

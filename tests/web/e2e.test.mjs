@@ -179,8 +179,8 @@ test('the simulator plays a scenario with a wrong step into a new session', asyn
   await page.selectOption('#sim-scenario', 'kitchen/case07.json');
   await page.selectOption('#sim-reliability', '1');
   // always_ask: every step is asked about, so the simulated person's answers
-  // are exercised too. (The d4gr policy is not used here: on this scenario the
-  // engine's planner crashed the server when this test was written.)
+  // are exercised. The default d4gr policy is played in the last (todo) test:
+  // on this scenario the engine's planner crashes the server.
   await page.selectOption('#sim-policy', 'always_ask');
   await page.fill('#sim-delay', '150');
   await page.fill('#sim-user', 'ann');
@@ -343,4 +343,34 @@ test('no page errors', () => {
   // The refused sign-in's 401 is expected in the console; nothing else.
   const real = errors.filter((e) => !/401|Unauthorized|Failed to load resource|WebSocket connection/.test(e));
   assert.deepEqual(real, []);
+});
+
+// Known engine bug when this was written (kept last: it takes the server down):
+// kitchen case 7 under the d4gr policy at reliability 1, seed 1, answered
+// truthfully, crashes d4gr-server with SIGSEGV in d4gr::complete_step called
+// from the POUCT planner (D4grModel::step) on the 7th sensor event.
+test('the simulator plays case 7 under the default d4gr policy', { todo: 'engine: planner SIGSEGV in complete_step' }, async () => {
+  await endAll('ann');
+  const ctx = await browser.newContext(DESK);
+  const page = await ctx.newPage();
+  await page.goto(srv.url('/caregiver.html#token=' + encodeURIComponent(care)));
+  await page.locator('#board:not([hidden])').waitFor();
+  await page.locator('#sim summary').click();
+  await until('scenarios', async () => (await page.locator('#sim-scenario option').count()) > 1);
+  await page.selectOption('#sim-domain', 'kitchen');
+  await page.selectOption('#sim-scenario', 'kitchen/case07.json');
+  await page.selectOption('#sim-reliability', '1');
+  await page.selectOption('#sim-policy', 'd4gr');
+  await page.fill('#sim-delay', '100');
+  await page.fill('#sim-user', 'ann');
+  await page.fill('#sim-token', admin);
+  await page.click('#sim-play');
+  await until('the scenario to finish', async () => {
+    const log = await page.locator('#sim-log').textContent();
+    return log.includes('Scenario finished.') || /Could not play/.test(log);
+  }, { timeout: 60000 });
+  assert.doesNotMatch(await page.locator('#sim-log').textContent(), /Could not play|refused/);
+  assert.equal((await fetch(srv.url('/healthz'))).status, 200, 'the server is still up');
+  await page.screenshot({ path: join(shots, '12-caregiver-simulator-d4gr.png'), fullPage: true });
+  await ctx.close();
 });

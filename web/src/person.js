@@ -82,7 +82,7 @@ async function signIn(token) {
     }
     saveToken(TOKEN_KEY, token);
     schedulePoll(3000);
-    setStatus('offline', 'The connection is resting. It will come back by itself.');
+    setStatus('offline', 'The connection is resting. It will come back by itself. You do not need to do anything.');
   }
 }
 
@@ -96,7 +96,7 @@ function schedulePoll(ms) {
       showSignin('Please sign in again.');
       return;
     }
-    setStatus('offline', 'The connection is resting. It will come back by itself.');
+    setStatus('offline', 'The connection is resting. It will come back by itself. You do not need to do anything.');
     schedulePoll(Math.min(ms * 2, 15000));
   }), ms);
 }
@@ -142,7 +142,7 @@ function startSession(s) {
   stream.addEventListener('status', (e) => {
     state.connection = e.detail;
     if (e.detail === 'online') setStatus('online', '');
-    else if (e.detail === 'offline') setStatus('offline', 'The connection is resting. It will come back by itself.');
+    else if (e.detail === 'offline') setStatus('offline', 'The connection is resting. It will come back by itself. You do not need to do anything.');
     else if (e.detail === 'connecting') setStatus('connecting', 'Getting ready…');
     queueRender();
   });

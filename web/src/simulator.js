@@ -98,7 +98,7 @@ export async function play({ api, sessionId, domain, scenario, reliability, seed
       reply = await api.event(sessionId, readings);
     } catch (e) {
       log(`  the server refused the event: ${e.message}`);
-      if (e.status === 404 || e.status === 401 || e.status === 403 || e.status === 409) throw e;
+      if ([0, 401, 403, 404, 409].includes(e.status)) throw e;  // unreachable, refused for good, or ended
       continue;
     }
     const decision = reply?.decision ?? reply;
