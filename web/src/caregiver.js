@@ -296,8 +296,9 @@ function render() {
 
   // Summary.
   const goals = goalsOf(m.belief);
-  const top = goals[0];
-  ui.sumGoal.textContent = top ? (top.text || top.goal) : '–';
+  // All goals at 0 (e.g. the task is complete, or nothing is known yet): no goal to name.
+  const top = goals[0] && goals[0].probability > 0 ? goals[0] : null;
+  ui.sumGoal.textContent = top ? (top.text || top.goal) : (goals.length ? 'none in progress' : '–');
   ui.sumConf.textContent = top ? `${pct(top.probability)} (entropy ${Number(m.belief.entropy ?? 0).toFixed(2)} bits)` : '–';
   const nx = expectedNext(m, 2);
   ui.sumNext.textContent = nx.length ? nx.map((n) => `${n.text || n.step} (${pct(n.probability)})`).join('; ') : '–';

@@ -81,7 +81,8 @@ export function renderTaskTree(root, index, model) {
   const next = new Map();
   for (const s of (model?.belief?.next_steps || []).slice(0, 2)) next.set(s.step, s.probability);
   const goalProb = new Map((model?.belief?.goals || []).map((g) => [g.goal, g.probability]));
-  const topGoal = model?.belief?.goals?.[0]?.goal;
+  const first = model?.belief?.goals?.[0];
+  const topGoal = first && first.probability > 0 ? first.goal : undefined;
 
   const renderTask = (name, depth, seen) => {
     const step = index.steps.get(name);
