@@ -40,7 +40,7 @@ std::vector<StepId> ranked_questions(const StepInference& inference, int max_que
 
 void complete_step(Recognizer& belief, const StepInference& inference, std::optional<Answer> answer, StepId asked,
                    const AnswerModel& model) {
-  if (!answer || *answer == Answer::unclear) {
+  if (!answer || *answer == Answer::unclear || asked < 0 || asked >= belief.domain().step_count()) {
     belief.complete(inference);
     return;
   }
@@ -130,56 +130,56 @@ class D4grModel {
             const AnswerModel& answers)
       : root_(root), inference_(inference), config_(config), reward_(reward), answers_(answers) {
     questions_ = ranked_questions(inference, config.max_questions);
-    // What did the person just do? One of the candidates, weighted by the
-    // prior and by how well the step explains the readings, or a mistake.
+    // The joint of (explanation, step just taken) given the readings: the
+    // explanation's weight for the step (its pending share, or the share an
+    // unstarted goal's start step gets in the prior, §2.4) times how well the
+    // step explains the readings; or, with the mistake probability, a step
+    // the explanation did not expect.
     const Domain& d = root.domain();
-    double prior_sum = 0.0;
-    for (double p : inference.prior) prior_sum += p;
-    for (std::size_t i = 0; i < inference.candidates.size(); ++i) {
-      bool missed = false;
-      const double lik = readings_likelihood(root, inference.candidates[i], inference.notification,
-                                             config.spurious_reading_probability, &missed);
-      const double share = prior_sum > 0.0 ? inference.prior[i] / prior_sum : 0.0;
-      root_weights_.push_back((1.0 - config.mistake_probability) * share * lik);
-      candidate_missed_.push_back(missed);
-    }
-    double mistake = 0.0;
+    std::vector<double> step_likelihood(d.steps.size(), 0.0);
+    std::vector<bool> step_missed(d.steps.size(), false);
+    double mistake_likelihood = 0.0;
     for (std::size_t s = 0; s < d.steps.size(); ++s) {
-      const auto step = static_cast<StepId>(s);
-      const bool candidate = std::find(inference.candidates.begin(), inference.candidates.end(), step) != inference.candidates.end();
-      const double lik = candidate ? 0.0 : readings_likelihood(root, step, inference.notification, config.spurious_reading_probability, nullptr);
-      mistake_weights_.push_back(lik);
-      mistake += lik;
+      bool missed = false;
+      step_likelihood[s] = readings_likelihood(root, static_cast<StepId>(s), inference.notification,
+                                               config.spurious_reading_probability, &missed);
+      step_missed[s] = missed;
+      mistake_likelihood += step_likelihood[s];
+      mistake_weights_.push_back(step_likelihood[s]);
     }
-    const auto others = static_cast<double>(d.steps.size() - inference.candidates.size());
-    root_weights_.push_back(others > 0.0 ? config.mistake_probability * mistake / others : 0.0);
+    mistake_likelihood /= static_cast<double>(d.steps.size());
+    const auto& explanations = root.explanations();
+    for (std::size_t e = 0; e < explanations.size(); ++e) {
+      const Explanation& x = explanations[e];
+      auto add = [&](StepId s, double w) {
+        joint_.push_back({e, s, step_missed[idx(s)]});
+        joint_weights_.push_back((1.0 - config.mistake_probability) * w * step_likelihood[idx(s)]);
+      };
+      for (const auto& p : x.pending) add(p.step, p.weight);
+      for (std::size_t g = 0; g < d.goals.size(); ++g) {
+        if (x.ongoing & (std::uint64_t{1} << g)) continue;
+        const auto& starts = d.methods[idx(d.goals[g])].start_steps;
+        for (auto s : starts) add(s, x.probability / static_cast<double>(x.pending.size() + starts.size()));
+      }
+      joint_.push_back({e, -1, true});
+      joint_weights_.push_back(config.mistake_probability * x.probability * mistake_likelihood);
+    }
   }
 
   const std::vector<StepId>& questions() const { return questions_; }
   int action_count() const { return 1 + static_cast<int>(questions_.size()); }
 
-  // P(the step went wrong) at the root, for reports and tests.
-  double help_probability() const {
-    double total = 0.0, help = 0.0;
-    for (std::size_t i = 0; i < root_weights_.size(); ++i) {
-      total += root_weights_[i];
-      if (i + 1 == root_weights_.size() || candidate_missed_[i]) help += root_weights_[i];
-    }
-    return total > 0.0 ? help / total : 0.0;
-  }
-
   State sample_root(Rng& rng) const {
-    State s{root_.sampled(rng, config_.belief_explanations), inference_, {}, -1, true, false};
+    const int j = rng.weighted(joint_weights_);
+    const Hypothesis h = j < 0 ? Hypothesis{0, -1, true} : joint_[idx(j)];
+    State s{root_.explanations().empty() ? root_ : root_.restricted_to(h.explanation), inference_, {}, -1, true, h.missed};
     s.belief.set_max_explanations(config_.simulated_explanation_cap);
-    const int i = rng.weighted(root_weights_);
-    if (i < 0 || idx(i) + 1 == root_weights_.size()) {
+    if (h.step < 0) {
       s.expected = false;
-      s.needs_help = true;
       const int m = rng.weighted(mistake_weights_);
       s.true_step = m < 0 ? -1 : static_cast<StepId>(m);
     } else {
-      s.true_step = inference_.candidates[idx(i)];
-      s.needs_help = candidate_missed_[idx(i)];
+      s.true_step = h.step;
     }
     const Domain& d = root_.domain();
     s.world.resize(d.attributes.size());
@@ -204,7 +204,7 @@ class D4grModel {
     Outcome out;
     out.reward = reward_.reward(wrong, action > 0, asked >= 0 && asked == s.true_step);
     std::optional<Answer> answer;
-    if (action > 0) {
+    if (action > 0 && asked >= 0) {
       const double p_yes = (asked >= 0 && asked == s.true_step) ? config_.answer_accuracy : 1.0 - config_.answer_accuracy;
       answer = rng.uniform() < p_yes ? Answer::yes : Answer::no;
       out.observation = *answer == Answer::yes ? 1 : 2;
@@ -245,10 +245,15 @@ class D4grModel {
   const PlannerConfig& config_;
   const RewardTable& reward_;
   const AnswerModel& answers_;
+  struct Hypothesis {
+    std::size_t explanation = 0;
+    StepId step = -1;  // -1: a mistake
+    bool missed = false;
+  };
   std::vector<StepId> questions_;
-  std::vector<double> root_weights_;   // per candidate, then one for "a mistake"
-  std::vector<bool> candidate_missed_;
-  std::vector<double> mistake_weights_;  // per domain step (0 for candidates)
+  std::vector<Hypothesis> joint_;
+  std::vector<double> joint_weights_;
+  std::vector<double> mistake_weights_;  // which step a mistake was, by how well it explains the readings
 };
 
 }  // namespace
@@ -262,6 +267,7 @@ PlanResult plan_d4gr(const Recognizer& belief, const StepInference& inference, c
   pc.simulations = config.simulations;
   pc.time_budget_ms = config.time_budget_ms;
   pc.max_depth = config.max_depth;
+  pc.rollout_depth = config.rollout_depth;
   pc.exploration = config.exploration;
   pc.discount = config.discount;
   Pouct<D4grModel> pouct(model, pc);

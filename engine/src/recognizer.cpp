@@ -782,6 +782,13 @@ Recognizer Recognizer::sampled(Rng& rng, int count) const {
   return out;
 }
 
+Recognizer Recognizer::restricted_to(std::size_t index) const {
+  Recognizer out(*this, std::vector<Explanation>{explanations_.at(index)});
+  out.explanations_.front().probability = 1.0;
+  reset_pending_weights(out.explanations_.front());
+  return out;
+}
+
 Recognizer::Recognizer(const Recognizer& other, std::vector<Explanation> explanations)
     : domain_(other.domain_),
       config_(other.config_),

@@ -65,7 +65,8 @@ struct RewardTable {
 struct PlannerConfig {
   int simulations = 200;                   // per decision (chosen by the budget sweep, docs/results.md)
   std::optional<double> time_budget_ms;    // optional wall-clock cap (makes runs timing dependent)
-  int max_depth = 19;
+  int max_depth = 19;                      // tree depth (the paper's d)
+  int rollout_depth = 4;                   // steps of a leaf rollout (variance control)
   double exploration = 1.0;                // UCB1 constant c
   double discount = 0.95;
   int max_questions = 3;                   // candidate questions: the k most expected steps

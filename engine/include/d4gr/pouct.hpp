@@ -16,9 +16,17 @@
 // misaligns this, algorithm.md §9.3 D1). UCB1: Q + c sqrt(ln(N(h) + 1) / N(h, a)),
 // unvisited actions first, in order. Deterministic given the Rng.
 // The parameter that matters most is the simulation count; c must be on the
-// scale of the rewards.
+// scale of the rewards. A short rollout (rollout_depth) lowers the variance of
+// the leaf estimates: with few simulations the returns of long random
+// futures, common to every action, would drown the differences between
+// actions. So that every leaf still stands for the same horizon (max_depth),
+// a truncated rollout is completed with the mean step reward of all rollout
+// steps so far times the remaining discount mass; without that, rarely visited
+// actions (with short explored futures) would look better than well explored
+// ones whenever rewards are negative.
 #pragma once
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -39,6 +47,7 @@ struct PouctConfig {
   int simulations = 100;
   std::optional<double> time_budget_ms;
   int max_depth = 19;
+  std::optional<int> rollout_depth;  // steps a leaf's rollout may take (default: up to max_depth)
   double exploration = 1.0;
   double discount = 0.95;
 };
@@ -53,6 +62,8 @@ class Pouct {
   // Runs the simulations and returns the best root action (max Q, ties: lowest index).
   int plan(Rng& rng) {
     nodes_.clear();
+    rollout_reward_sum_ = 0.0;
+    rollout_steps_ = 0;
     nodes_.push_back(make_node());
     simulations_ = 0;
     const auto start = std::chrono::steady_clock::now();
@@ -125,13 +136,23 @@ class Pouct {
     return best;
   }
 
-  double rollout(State& s, int depth, Rng& rng) const {
+  double rollout(State& s, int depth, Rng& rng) {
     double total = 0.0, discount = 1.0;
-    for (int d = depth; d < config_.max_depth; ++d) {
+    const int end = config_.rollout_depth ? std::min(config_.max_depth, depth + *config_.rollout_depth) : config_.max_depth;
+    int d = depth;
+    for (; d < end; ++d) {
       const Outcome out = model_.step(s, model_.rollout_action(s, rng), rng);
       total += discount * out.reward;
-      if (out.terminal) break;
+      rollout_reward_sum_ += out.reward;
+      rollout_steps_ += 1;
       discount *= config_.discount;
+      if (out.terminal) return total;
+    }
+    if (d < config_.max_depth && rollout_steps_ > 0) {
+      // Complete the horizon: sum_{t=d}^{max_depth-1} gamma^(t-depth) * mean step reward.
+      double tail = 0.0, g = discount;
+      for (int t = d; t < config_.max_depth; ++t, g *= config_.discount) tail += g;
+      total += tail * rollout_reward_sum_ / static_cast<double>(rollout_steps_);
     }
     return total;
   }
@@ -169,6 +190,8 @@ class Pouct {
   PouctConfig config_;
   std::vector<HistoryNode> nodes_;
   int simulations_ = 0;
+  double rollout_reward_sum_ = 0.0;  // over every rollout step of this plan() call
+  long rollout_steps_ = 0;
 };
 
 }  // namespace d4gr

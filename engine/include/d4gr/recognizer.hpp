@@ -98,6 +98,8 @@ class Recognizer {
   // A copy holding at most `count` explanations drawn in proportion to their
   // probability (without replacement), renormalised: a planner's sampled state.
   Recognizer sampled(Rng& rng, int count) const;
+  // A copy holding only explanation `index`, renormalised.
+  Recognizer restricted_to(std::size_t index) const;
   // Caps the explanations kept after each later step (see RecognitionConfig).
   void set_max_explanations(int k) { config_.max_explanations = k; }
   const StepSummary& summary() const { return summary_; }
