@@ -5,3 +5,18 @@ add_subdirectory(engine)
 add_subdirectory(api)
 add_subdirectory(storage)
 add_subdirectory(server)
+
+# Outside C++: the web client end to end (headless Chromium), the Dockerfile
+# (static checks, its command run outside a container), and two replicas
+# behind nginx. They skip (77) when chromium or nginx is missing.
+if(TARGET d4gr-server)
+  add_test(NAME web_e2e COMMAND ${PROJECT_SOURCE_DIR}/tests/web/run.sh $<TARGET_FILE:d4gr-server>)
+  set_tests_properties(web_e2e PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 900 RESOURCE_LOCK d4gr_web)
+  add_test(NAME docker_static COMMAND ${PROJECT_SOURCE_DIR}/tests/docker/check.sh $<TARGET_FILE:d4gr-server>)
+  set_tests_properties(docker_static PROPERTIES LABELS docker TIMEOUT 300 RESOURCE_LOCK d4gr_web)
+  add_test(NAME deploy_nginx COMMAND ${PROJECT_SOURCE_DIR}/deploy/test.sh $<TARGET_FILE:d4gr-server>)
+  set_tests_properties(deploy_nginx PROPERTIES LABELS deploy SKIP_RETURN_CODE 77 TIMEOUT 300 RESOURCE_LOCK d4gr_web)
+endif()
+
+# The research CLI's argument errors exit with code 2.
+add_test(NAME eval_cli_errors COMMAND ${PROJECT_SOURCE_DIR}/tests/tools/eval_cli_test.sh $<TARGET_FILE:d4gr-eval>)
