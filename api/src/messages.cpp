@@ -374,18 +374,39 @@ json belief_json(const Session& session, const StepInference* last, bool with_wo
   if (auto q = session.open_question()) j["open_question"] = question_json(d, *q);
   else j["open_question"] = nullptr;
 
-  if (with_world) {
-    json world = json::object();
-    for (std::size_t a = 0; a < d.attributes.size(); ++a) {
-      const auto& attr = d.attributes[a];
-      auto m = r.marginal(static_cast<AttributeId>(a));
-      json vals = json::object();
-      for (std::size_t v = 0; v < attr.values.size() && v < m.size(); ++v) vals[attr.values[v]] = m[v];
-      world[attr.id] = std::move(vals);
-    }
-    j["world"] = std::move(world);
-  }
+  if (with_world) j["world"] = world_json(session);
   return j;
+}
+
+json world_json(const Session& session) {
+  const Domain& d = session.domain();
+  const Recognizer& r = session.belief();
+  json world = json::object();
+  for (std::size_t a = 0; a < d.attributes.size(); ++a) {
+    const auto& attr = d.attributes[a];
+    auto m = r.marginal(static_cast<AttributeId>(a));
+    json vals = json::object();
+    for (std::size_t v = 0; v < attr.values.size() && v < m.size(); ++v) vals[attr.values[v]] = m[v];
+    world[attr.id] = std::move(vals);
+  }
+  return world;
+}
+
+std::string splice_object(const json& extra, std::string_view object_text) {
+  std::string head = extra.dump();  // "{...}"
+  if (extra.empty()) return std::string(object_text);
+  std::string_view body = object_text.size() >= 2 ? object_text.substr(1) : std::string_view("}");
+  head.pop_back();  // drop '}'
+  if (body != "}") head.push_back(',');
+  head.append(body);
+  return head;
+}
+
+std::string frame_text(std::string_view kind, std::int64_t seq, std::int64_t time_ms, std::string_view payload_text) {
+  const auto type = frame_type(kind);
+  json extra{{"type", type}, {"seq", seq}, {"time", time_ms}};
+  if (type == "ack") extra["input"] = kind;
+  return splice_object(extra, payload_text.empty() ? std::string_view("{}") : payload_text);
 }
 
 json next_instruction_json(const Session& session, std::size_t max_count) {

@@ -73,7 +73,7 @@ std::vector<Flag> flags_of(Config& c) {
       num("max-sessions-per-user", l.max_sessions_per_user), dbl("events-per-second", l.events_per_second),
       dbl("events-burst", l.events_burst), num("session-queue", l.session_queue),
       num("ws-max-message-bytes", l.ws_max_message_bytes), num("ws-queue-messages", l.ws_queue_messages),
-      num("ws-queue-bytes", l.ws_queue_bytes), num("ws-idle-timeout", l.ws_idle_timeout_s),
+      num("ws-queue-bytes", l.ws_queue_bytes), num("ws-send-buffer", l.ws_send_buffer), num("ws-idle-timeout", l.ws_idle_timeout_s),
       num("http-timeout", l.http_timeout_s), num("max-page", l.max_page), num("max-connections", l.max_connections),
   };
 }

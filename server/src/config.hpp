@@ -25,6 +25,7 @@ struct Limits {
   std::size_t ws_max_message_bytes = 64 * 1024;   // larger frames: close 1009
   std::size_t ws_queue_messages = 1024;           // per connection; beyond: close 1008
   std::size_t ws_queue_bytes = 4 * 1024 * 1024;
+  std::size_t ws_send_buffer = 0;                 // SO_SNDBUF of WebSocket sockets; 0 = the OS default
   int ws_idle_timeout_s = 60;                     // no traffic (pings are sent at half of it)
   int http_timeout_s = 30;                        // per request read/write
   std::int64_t max_page = 1000;                   // history and list pages

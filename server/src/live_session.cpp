@@ -106,8 +106,7 @@ std::optional<std::string> live_session::replay(const std::vector<storage::Event
   refresh_snapshots();
   // Self-check: the replayed belief must be the one that was acknowledged.
   if (last_belief) {
-    json now = *engine_belief_;
-    now.erase("world");
+    const json& now = *engine_view_.summary;
     json then = *last_belief;
     for (const char* k : {"decision", "step_completed", "closed_unanswered", "id"}) then.erase(k);
     if (now != then)
@@ -117,17 +116,25 @@ std::optional<std::string> live_session::replay(const std::vector<storage::Event
 }
 
 void live_session::refresh_snapshots() {
-  engine_belief_ = std::make_shared<const json>(
-      api::belief_json(*engine_, last_inference_ ? &*last_inference_ : nullptr, /*with_world=*/true));
-  engine_next_ = std::make_shared<const json>(api::next_instruction_json(*engine_));
+  auto summary = std::make_shared<const json>(
+      api::belief_json(*engine_, last_inference_ ? &*last_inference_ : nullptr, /*with_world=*/false));
+  engine_view_.summary_text = std::make_shared<const std::string>(summary->dump());
+  engine_view_.summary = std::move(summary);
+  engine_view_.world = std::make_shared<const json>(api::world_json(*engine_));
+  engine_view_.next_instruction = std::make_shared<const json>(api::next_instruction_json(*engine_));
+}
+
+json live_session::view::full() const {
+  json j = summary ? *summary : json::object();
+  if (world) j["world"] = *world;
+  return j;
 }
 
 std::optional<std::string> live_session::restore(const std::vector<storage::EventRecord>& events) {
   auto err = replay(events);
   if (err) return err;
   last_seq_ = events.empty() ? 0 : events.back().seq;
-  belief_ = engine_belief_;
-  next_ = engine_next_;
+  view_ = engine_view_;
   ended_ = record_.status == storage::SessionStatus::ended;
   return std::nullopt;
 }
@@ -135,6 +142,15 @@ std::optional<std::string> live_session::restore(const std::vector<storage::Even
 live_session::outcome live_session::run_engine(const input& in) {
   outcome out;
   const auto t0 = std::chrono::steady_clock::now();
+  const bool http = in.source == "http";
+  // The belief event: the summary text with this step's decision spliced in front.
+  auto belief_event = [&](const Decision& d, bool step_completed, bool closed_unanswered) {
+    json extra{{"decision", api::decision_json(*domain_, d)},
+               {"step_completed", step_completed},
+               {"closed_unanswered", closed_unanswered}};
+    if (!in.client_id.is_null()) extra["id"] = in.client_id;
+    out.events.emplace_back("belief", api::splice_object(extra, *engine_view_.summary_text));
+  };
   try {
     if (in.kind == input_kind::sensor) {
       StepOutcome o = engine_->observe(in.readings);
@@ -142,49 +158,39 @@ live_session::outcome live_session::run_engine(const input& in) {
       json sensor{{"readings", api::readings_json(*domain_, in.readings)}, {"source", in.source}};
       if (in.client_time) sensor["client_time"] = *in.client_time;
       if (!in.client_id.is_null()) sensor["id"] = in.client_id;
-      out.events.emplace_back("sensor", std::move(sensor));
-      if (o.decision.question) out.events.emplace_back("question", api::question_json(*domain_, *o.decision.question));
+      out.events.emplace_back("sensor", sensor.dump());
+      if (o.decision.question) out.events.emplace_back("question", api::question_json(*domain_, *o.decision.question).dump());
       if (o.decision.instruction)
-        out.events.emplace_back("instruction", api::instruction_json(*domain_, *o.decision.instruction));
+        out.events.emplace_back("instruction", api::instruction_json(*domain_, *o.decision.instruction).dump());
       refresh_snapshots();
-      json summary = *engine_belief_;
-      summary.erase("world");
-      summary["decision"] = api::decision_json(*domain_, o.decision);
-      summary["step_completed"] = o.step_completed;
-      summary["closed_unanswered"] = o.closed_unanswered;
-      if (!in.client_id.is_null()) summary["id"] = in.client_id;
-      out.events.emplace_back("belief", std::move(summary));
-      out.reply = {{"decision", api::decision_json(*domain_, o.decision)},
-                   {"step_completed", o.step_completed},
-                   {"closed_unanswered", o.closed_unanswered}};
+      belief_event(o.decision, o.step_completed, o.closed_unanswered);
+      if (http)
+        out.reply = {{"decision", api::decision_json(*domain_, o.decision)},
+                     {"step_completed", o.step_completed},
+                     {"closed_unanswered", o.closed_unanswered}};
     } else {
       AnswerOutcome a = engine_->answer(in.text);
       json speech{{"text", in.text}, {"answer", to_string(a.answer)}, {"applied", a.applied}, {"source", in.source}};
       if (!in.client_id.is_null()) speech["id"] = in.client_id;
-      out.events.emplace_back("speech", std::move(speech));
+      out.events.emplace_back("speech", speech.dump());
       if (a.applied) {
-        if (a.decision.question) out.events.emplace_back("question", api::question_json(*domain_, *a.decision.question));
+        if (a.decision.question)
+          out.events.emplace_back("question", api::question_json(*domain_, *a.decision.question).dump());
         if (a.decision.instruction)
-          out.events.emplace_back("instruction", api::instruction_json(*domain_, *a.decision.instruction));
+          out.events.emplace_back("instruction", api::instruction_json(*domain_, *a.decision.instruction).dump());
         refresh_snapshots();
-        json summary = *engine_belief_;
-        summary.erase("world");
-        summary["decision"] = api::decision_json(*domain_, a.decision);
-        summary["step_completed"] = a.step_completed;
-        summary["closed_unanswered"] = false;
-        if (!in.client_id.is_null()) summary["id"] = in.client_id;
-        out.events.emplace_back("belief", std::move(summary));
+        belief_event(a.decision, a.step_completed, false);
       }
-      out.reply = {{"answer", to_string(a.answer)},
-                   {"applied", a.applied},
-                   {"decision", api::decision_json(*domain_, a.decision)},
-                   {"step_completed", a.step_completed}};
+      if (http)
+        out.reply = {{"answer", to_string(a.answer)},
+                     {"applied", a.applied},
+                     {"decision", api::decision_json(*domain_, a.decision)},
+                     {"step_completed", a.step_completed}};
     }
   } catch (const std::exception& ex) {
     out.failure = ex.what();
   }
-  out.belief = engine_belief_;
-  out.next_instruction = engine_next_;
+  out.belief = engine_view_;
   out.engine_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
 }
@@ -285,9 +291,8 @@ void live_session::pump() {
     if (in->kind == input_kind::end) {
       // Ending needs no engine work: straight to the log.
       auto out = std::make_shared<outcome>();
-      out->events.emplace_back("end", json{{"source", in->source}});
-      out->belief = belief_;
-      out->next_instruction = next_;
+      out->events.emplace_back("end", json{{"source", in->source}}.dump());
+      out->belief = view_;
       on_engine_done(in, out);
       return;
     }
@@ -314,12 +319,12 @@ void live_session::on_engine_done(std::shared_ptr<input> in, std::shared_ptr<out
   std::vector<std::shared_ptr<const std::string>> frames;
   std::int64_t seq = first;
   for (auto& [kind, payload] : out->events) {
+    frames.push_back(std::make_shared<const std::string>(api::frame_text(kind, seq, t, payload)));
     storage::EventRecord e;
     e.seq = seq;
     e.time_ms = t;
     e.kind = kind;
-    e.payload = payload.dump();
-    frames.push_back(std::make_shared<const std::string>(api::frame_json(kind, seq, t, payload).dump()));
+    e.payload = std::move(payload);
     req.events.push_back(std::move(e));
     ++seq;
   }
@@ -361,8 +366,7 @@ void live_session::on_durable(std::shared_ptr<input> in, std::shared_ptr<outcome
     return;
   }
   last_seq_ = first_seq + static_cast<std::int64_t>(frames.size()) - 1;
-  belief_ = out->belief;
-  next_ = out->next_instruction;
+  view_ = out->belief;
   broadcast(frames, first_seq);
   json body = out->reply.is_object() ? out->reply : json::object();
   body["session_id"] = record_.id;
@@ -375,8 +379,8 @@ void live_session::on_durable(std::shared_ptr<input> in, std::shared_ptr<outcome
     watchers_.clear();
     ctx_.stats.sessions_open--;
     if (ctx_.on_ended) ctx_.on_ended(record_.id);
-  } else {
-    body["belief"] = *belief_;
+  } else if (in->source == "http") {
+    body["belief"] = view_.full();
   }
   busy_ = false;
   finish_input(*in, {std::nullopt, std::move(body)});
@@ -399,8 +403,7 @@ void live_session::rebuild_then_resume() {
                              {{"session_id", self->record_.id}, {"error", *err}});
         self->ended_ = true;  // refuse further input rather than diverge from the log
       } else {
-        self->belief_ = self->engine_belief_;
-        self->next_ = self->engine_next_;
+        self->view_ = self->engine_view_;
       }
       self->busy_ = false;
       self->pump();
@@ -415,7 +418,8 @@ void live_session::broadcast(const std::vector<std::shared_ptr<const std::string
 
 void live_session::snapshot(std::function<void(session_snapshot)> done) {
   net::dispatch(strand_, [self = shared_from_this(), done = std::move(done)]() {
-    done(session_snapshot{self->belief_, self->next_, self->last_seq_, self->ended_});
+    done(session_snapshot{std::make_shared<const json>(self->view_.full()), self->view_.next_instruction,
+                          self->last_seq_, self->ended_});
   });
 }
 
@@ -437,9 +441,7 @@ void live_session::attach(std::shared_ptr<watcher> w, std::optional<std::int64_t
         if (page.empty()) break;
         for (const auto& e : page) {
           if (e.seq > self->last_seq_) break;
-          json payload = json::parse(e.payload, nullptr, false);
-          w->deliver(std::make_shared<const std::string>(api::frame_json(e.kind, e.seq, e.time_ms, payload).dump()),
-                     e.seq);
+          w->deliver(std::make_shared<const std::string>(api::frame_text(e.kind, e.seq, e.time_ms, e.payload)), e.seq);
           from = e.seq;
         }
       }

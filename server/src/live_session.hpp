@@ -121,11 +121,18 @@ class live_session : public std::enable_shared_from_this<live_session> {
     reply_handler done;
     std::chrono::steady_clock::time_point received;
   };
-  struct outcome {
-    std::vector<std::pair<std::string, nlohmann::json>> events;  // kind, payload
-    nlohmann::json reply;
-    std::shared_ptr<const nlohmann::json> belief;
+  // The belief after a step, as JSON, shared by every reader of that step.
+  struct view {
+    std::shared_ptr<const nlohmann::json> summary;  // belief_json without world
+    std::shared_ptr<const nlohmann::json> world;
     std::shared_ptr<const nlohmann::json> next_instruction;
+    std::shared_ptr<const std::string> summary_text;
+    nlohmann::json full() const;  // summary + world
+  };
+  struct outcome {
+    std::vector<std::pair<std::string, std::string>> events;  // kind, payload (JSON text)
+    nlohmann::json reply;                                      // HTTP inputs only
+    view belief;
     double engine_seconds = 0.0;
     std::optional<std::string> failure;
   };
@@ -151,16 +158,14 @@ class live_session : public std::enable_shared_from_this<live_session> {
   // Engine side: touched by a worker while busy_, or before the session is shared.
   std::unique_ptr<Session> engine_;
   std::optional<StepInference> last_inference_;
-  std::shared_ptr<const nlohmann::json> engine_belief_;
-  std::shared_ptr<const nlohmann::json> engine_next_;
+  view engine_view_;
 
   // Strand side.
   bool busy_ = false;
   bool ended_ = false;
   std::int64_t last_seq_ = 0;
   std::deque<input> queue_;
-  std::shared_ptr<const nlohmann::json> belief_;
-  std::shared_ptr<const nlohmann::json> next_;
+  view view_;
   std::vector<std::shared_ptr<watcher>> watchers_;
   double tokens_ = 0.0;
   std::chrono::steady_clock::time_point refilled_;

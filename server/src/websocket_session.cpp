@@ -35,6 +35,12 @@ void websocket_session::run(http::request<http::string_body> req) {
   t.keep_alive_pings = false;
   ws_.set_option(t);
   ws_.read_message_max(l.ws_max_message_bytes);
+  if (l.ws_send_buffer > 0) {
+    // A small kernel buffer makes the write queue, not the kernel, absorb a slow reader.
+    error_code ec;
+    beast::get_lowest_layer(ws_).socket().set_option(
+        net::socket_base::send_buffer_size(static_cast<int>(l.ws_send_buffer)), ec);
+  }
   ws_.set_option(websocket::stream_base::decorator([proto = plan_.subprotocol](websocket::response_type& res) {
     res.set(http::field::server, "d4gr");
     if (!proto.empty()) res.set(http::field::sec_websocket_protocol, proto);

@@ -519,7 +519,8 @@ TEST(ServerLimits, RateLimitIdleTimeoutAndSessionsPerUser) {
 TEST(ServerLimits, SlowReaderIsClosedAndTheSessionGoesOn) {
   server_process srv;
   const std::string alice = srv.create_token("device", {"alice"});
-  ASSERT_TRUE(srv.start({"--events-per-second", "10000", "--events-burst", "10000", "--ws-queue-messages", "16"}))
+  ASSERT_TRUE(srv.start({"--events-per-second", "10000", "--events-burst", "10000", "--ws-queue-messages", "16",
+                         "--ws-send-buffer", "4096"}))
       << srv.log();
   http_client c(srv.port());
   const std::string id = c.post("/v1/sessions", {{"domain", "kitchen"}, {"policy", "htn"}}, alice).json_body()["id"];
@@ -529,7 +530,7 @@ TEST(ServerLimits, SlowReaderIsClosedAndTheSessionGoesOn) {
   ASSERT_TRUE(slow.read());  // attached; from now on it reads nothing
   const auto steps = case11().steps;
   // The session keeps serving while its watcher stalls; the watcher is dropped, not buffered.
-  for (int i = 0; i < 400 && srv.log().find("slow reader closed") == std::string::npos; ++i)
+  for (int i = 0; i < 300 && (i % 20 != 0 || srv.log().find("slow reader closed") == std::string::npos); ++i)
     ASSERT_EQ(c.post("/v1/sessions/" + id + "/events", {{"readings", readings_of(steps[static_cast<std::size_t>(i) % steps.size()].step)}}, alice)
                   .status,
               200);

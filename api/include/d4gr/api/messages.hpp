@@ -133,5 +133,13 @@ nlohmann::json history_page_json(std::string_view session_id, std::span<const Hi
 // (with input = kind), question, instruction, belief.
 nlohmann::json frame_json(std::string_view kind, std::int64_t seq, std::int64_t time_ms, const nlohmann::json& payload);
 std::string_view frame_type(std::string_view kind);
+// The same frame as text, spliced from the payload's JSON text (no re-parse):
+// what the server sends live and on resume.
+std::string frame_text(std::string_view kind, std::int64_t seq, std::int64_t time_ms, std::string_view payload_text);
+// `object_text` (a JSON object) with the members of `extra` (an object) added
+// in front. The members must not already be in `object_text`.
+std::string splice_object(const nlohmann::json& extra, std::string_view object_text);
+// The world marginals alone: {sensor: {value: probability}} (belief_json's `world`).
+nlohmann::json world_json(const Session& session);
 
 }  // namespace d4gr::api
