@@ -326,7 +326,8 @@ void DomainBuilder::read_objects(const json& doc) {
       else if (!object_names_.insert(name).second)
         r_.fail(path + "/name", "duplicate object name " + in_quotes(name));
     }
-    r_.string(o, path, "text", false, false);
+    const auto text = r_.string(o, path, "text", false, false);
+    d_->objects.push_back({name, text ? *text : std::string()});
     const json* attributes = r_.array(o, path, "attributes", true);
     if (!attributes) continue;
     if (attributes->empty()) r_.fail(path + "/attributes", "object " + in_quotes(name) + " has no attributes", false);
@@ -870,7 +871,11 @@ json domain_to_json(const Domain& d) {
       }
       attrs.push_back(std::move(aj));
     }
-    objects.push_back({{"name", name}, {"attributes", std::move(attrs)}});
+    json oj = {{"name", name}};
+    for (const auto& o : d.objects)
+      if (o.name == name && !o.text.empty()) oj["text"] = o.text;
+    oj["attributes"] = std::move(attrs);
+    objects.push_back(std::move(oj));
   }
   doc["objects"] = std::move(objects);
 

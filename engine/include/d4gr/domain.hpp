@@ -85,6 +85,12 @@ struct Method {
   std::vector<Branch> branches;
 };
 
+// An object of the world, as a person names it ("the faucet").
+struct DomainObject {
+  std::string name;
+  std::string text;
+};
+
 class Domain {
  public:
   std::string name;
@@ -93,6 +99,7 @@ class Domain {
   std::vector<std::string> notes;
   double default_reliability = 0.9;
 
+  std::vector<DomainObject> objects;  // document order
   std::vector<Attribute> attributes;
   std::vector<Step> steps;
   std::vector<Method> methods;
