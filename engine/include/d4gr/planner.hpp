@@ -63,7 +63,7 @@ struct RewardTable {
 };
 
 struct PlannerConfig {
-  int simulations = 200;                   // per decision (chosen by the budget sweep, docs/results.md)
+  int simulations = 50;                    // per decision: the knee of the budget sweep (docs/results.md)
   std::optional<double> time_budget_ms;    // optional wall-clock cap (makes runs timing dependent)
   int max_depth = 19;                      // tree depth (the paper's d)
   int rollout_depth = 4;                   // steps of a leaf rollout (variance control)
