@@ -25,3 +25,9 @@ target_precompile_headers(d4gr_server_core PRIVATE src/pch.hpp)
 
 add_executable(d4gr-server src/main.cpp)
 target_link_libraries(d4gr-server PRIVATE d4gr_server_core d4gr_warnings)
+
+# GCC cannot instrument Asio's std::atomic_thread_fence under ThreadSanitizer
+# and says so with -Wtsan; that is a note about a third-party header, not a bug here.
+if(D4GR_TSAN AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  target_compile_options(d4gr_server_core PUBLIC -Wno-tsan)
+endif()

@@ -6,4 +6,7 @@ target_compile_definitions(server_tests PRIVATE
   D4GR_SERVER_BIN="$<TARGET_FILE:d4gr-server>"
   BOOST_ASIO_NO_DEPRECATED)
 add_dependencies(server_tests d4gr-server)
+if(D4GR_TSAN AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  target_compile_options(server_tests PRIVATE -Wno-tsan)  # Asio's fences (see server/CMakeLists.txt)
+endif()
 gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 180)
