@@ -120,8 +120,8 @@ void live_session::refresh_snapshots() {
       api::belief_json(*engine_, last_inference_ ? &*last_inference_ : nullptr, /*with_world=*/false));
   engine_view_.summary_text = std::make_shared<const std::string>(summary->dump());
   engine_view_.summary = std::move(summary);
-  engine_view_.world = std::make_shared<const json>(api::world_json(*engine_));
-  engine_view_.next_instruction = std::make_shared<const json>(api::next_instruction_json(*engine_));
+  engine_view_.world.reset();
+  engine_view_.next_instruction.reset();
 }
 
 json live_session::view::full() const {
@@ -163,6 +163,7 @@ live_session::outcome live_session::run_engine(const input& in) {
       if (o.decision.instruction)
         out.events.emplace_back("instruction", api::instruction_json(*domain_, *o.decision.instruction).dump());
       refresh_snapshots();
+      if (http) engine_view_.world = std::make_shared<const json>(api::world_json(*engine_));
       belief_event(o.decision, o.step_completed, o.closed_unanswered);
       if (http)
         out.reply = {{"decision", api::decision_json(*domain_, o.decision)},
@@ -179,6 +180,7 @@ live_session::outcome live_session::run_engine(const input& in) {
         if (a.decision.instruction)
           out.events.emplace_back("instruction", api::instruction_json(*domain_, *a.decision.instruction).dump());
         refresh_snapshots();
+        if (http) engine_view_.world = std::make_shared<const json>(api::world_json(*engine_));
         belief_event(a.decision, a.step_completed, false);
       }
       if (http)
@@ -279,7 +281,19 @@ void live_session::finish_input(input& in, step_reply reply) {
   ctx_.in_flight--;
 }
 
+void live_session::serve_reads() {
+  if (busy_ || reads_.empty()) return;
+  // Not busy: the engine holds exactly the last acknowledged step.
+  if (!view_.world) view_.world = std::make_shared<const json>(api::world_json(*engine_));
+  if (!view_.next_instruction) view_.next_instruction = std::make_shared<const json>(api::next_instruction_json(*engine_));
+  auto reads = std::move(reads_);
+  reads_.clear();
+  const session_snapshot snap{std::make_shared<const json>(view_.full()), view_.next_instruction, last_seq_, ended_};
+  for (auto& r : reads) r(snap);
+}
+
 void live_session::pump() {
+  serve_reads();
   while (!busy_ && !queue_.empty()) {
     auto in = std::make_shared<input>(std::move(queue_.front()));
     queue_.pop_front();
@@ -380,6 +394,7 @@ void live_session::on_durable(std::shared_ptr<input> in, std::shared_ptr<outcome
     ctx_.stats.sessions_open--;
     if (ctx_.on_ended) ctx_.on_ended(record_.id);
   } else if (in->source == "http") {
+    if (!view_.world) view_.world = std::make_shared<const json>(api::world_json(*engine_));  // not busy: ours
     body["belief"] = view_.full();
   }
   busy_ = false;
@@ -417,9 +432,9 @@ void live_session::broadcast(const std::vector<std::shared_ptr<const std::string
 }
 
 void live_session::snapshot(std::function<void(session_snapshot)> done) {
-  net::dispatch(strand_, [self = shared_from_this(), done = std::move(done)]() {
-    done(session_snapshot{std::make_shared<const json>(self->view_.full()), self->view_.next_instruction,
-                          self->last_seq_, self->ended_});
+  net::dispatch(strand_, [self = shared_from_this(), done = std::move(done)]() mutable {
+    self->reads_.push_back(std::move(done));
+    self->serve_reads();  // now, or when the step in flight is done
   });
 }
 

@@ -122,10 +122,12 @@ class live_session : public std::enable_shared_from_this<live_session> {
     std::chrono::steady_clock::time_point received;
   };
   // The belief after a step, as JSON, shared by every reader of that step.
+  // `world` and `next_instruction` are computed only when someone reads them
+  // (an HTTP reply, GET /belief, GET /next-instruction).
   struct view {
     std::shared_ptr<const nlohmann::json> summary;  // belief_json without world
-    std::shared_ptr<const nlohmann::json> world;
-    std::shared_ptr<const nlohmann::json> next_instruction;
+    std::shared_ptr<const nlohmann::json> world;             // null until needed
+    std::shared_ptr<const nlohmann::json> next_instruction;  // null until needed
     std::shared_ptr<const std::string> summary_text;
     nlohmann::json full() const;  // summary + world
   };
@@ -145,6 +147,7 @@ class live_session : public std::enable_shared_from_this<live_session> {
                   std::vector<std::shared_ptr<const std::string>> frames, storage::Status status);
   void finish_input(input& in, step_reply reply);
   void rebuild_then_resume();  // roll the engine back to the durable log
+  void serve_reads();          // strand, not busy: answer the reads that waited
   std::optional<std::string> replay(const std::vector<storage::EventRecord>& events);  // engine side
   void refresh_snapshots();                                                            // engine side
   bool take_token(int& retry_after);
@@ -165,6 +168,7 @@ class live_session : public std::enable_shared_from_this<live_session> {
   bool ended_ = false;
   std::int64_t last_seq_ = 0;
   std::deque<input> queue_;
+  std::vector<std::function<void(session_snapshot)>> reads_;  // waiting for the step in flight
   view view_;
   std::vector<std::shared_ptr<watcher>> watchers_;
   double tokens_ = 0.0;
