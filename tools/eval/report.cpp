@@ -180,15 +180,26 @@ std::string plot(const std::vector<CaseResult>& results, const std::filesystem::
   const auto policies = ordered_unique(results, policy_of);
   const auto rs = ordered_unique(results, reliability_of);
   const auto categories = ordered_unique(results, category_of);
+  // One figure per domain and metric: a panel per category, a line per method
+  // (the same colour for a method in every panel).
+  const char* colours[] = {"#1b9e77", "#d95f02", "#7570b3", "#e7298a"};
   for (const auto& d : domains)
     for (const auto& [metric_name, metric] :
          std::vector<std::pair<std::string, double CaseResult::*>>{{"goal", &CaseResult::goal_accuracy}, {"plan", &CaseResult::plan_accuracy}}) {
       const auto base = dir / (d + "-" + metric_name + "-accuracy");
       std::ofstream data(base.string() + ".dat");
-      // One block per (category, policy): "r value".
-      std::vector<std::string> titles;
-      for (auto c : categories)
-        for (auto p : policies) {
+      int block = 0;
+      std::ofstream gp(base.string() + ".gp");
+      gp << "set terminal pngcairo size 1200,900 font 'sans,11'\nset output '" << base.string() << ".png'\n"
+         << "set multiplot layout 2,2 title '" << d << ": " << metric_name
+         << " accuracy vs sensor reliability (means over each category of cases)'\n"
+         << "set grid\nset yrange [0:1.05]\nset xlabel 'sensor reliability'\nset ylabel '" << metric_name
+         << " accuracy'\nset key bottom right\n";
+      for (auto c : categories) {
+        gp << "set title '" << category_title(c) << "'\nplot ";
+        bool first = true;
+        for (std::size_t pi = 0; pi < policies.size(); ++pi) {
+          const auto p = policies[pi];
           bool any = false;
           for (double r : rs) {
             const Mean m = mean_of(results, [&](const CaseResult& x) { return x.domain == d && x.category == c && x.policy == p && x.reliability == r; },
@@ -197,23 +208,21 @@ std::string plot(const std::vector<CaseResult>& results, const std::filesystem::
             data << r << ' ' << m.value() << '\n';
             any = true;
           }
-          if (any) {
-            data << "\n\n";
-            titles.push_back(std::string(category_title(c)) + ": " + policy_title(p));
-          }
+          if (!any) continue;
+          data << "\n\n";
+          gp << (first ? "" : ", ") << "'" << base.string() << ".dat' index " << block++ << " with linespoints lw 2 pt "
+             << (pi + 5) << " lc rgb '" << colours[pi % 4] << "' title '" << policy_title(p) << "'";
+          first = false;
         }
+        gp << "\n";
+      }
+      gp << "unset multiplot\n";
       data.close();
-      std::ofstream gp(base.string() + ".gp");
-      gp << "set terminal pngcairo size 1100,700 font 'sans,11'\nset output '" << base.string() << ".png'\n"
-         << "set title '" << d << ": " << metric_name << " accuracy vs sensor reliability'\n"
-         << "set xlabel 'sensor reliability'\nset ylabel '" << metric_name << " accuracy'\nset key outside right\n"
-         << "set grid\nset yrange [0:1.05]\nplot ";
-      for (std::size_t i = 0; i < titles.size(); ++i)
-        gp << (i ? ", " : "") << "'" << base.string() << ".dat' index " << i << " with linespoints lw 2 title '" << titles[i] << "'";
-      gp << "\n";
       gp.close();
       const std::string cmd = "gnuplot '" + base.string() + ".gp'";
       if (std::system(cmd.c_str()) != 0) return "gnuplot failed (is gnuplot installed?) for " + base.string();
+      std::filesystem::remove(base.string() + ".gp");
+      std::filesystem::remove(base.string() + ".dat");
     }
   return {};
 }
