@@ -101,8 +101,15 @@ bool server_process::start(const std::vector<std::string>& extra) {
   const std::string port_file = dir_ + "/port";
   std::error_code ec;
   fs::remove(port_file, ec);
+  // A private copy of the domains: PUT /v1/domains writes there, never into the tree.
+  const std::string domains = dir_ + "/domains";
+  if (!fs::exists(domains)) {
+    fs::create_directories(domains);
+    for (const auto& e : fs::directory_iterator(D4GR_SOURCE_DIR "/domains"))
+      if (e.is_regular_file() && e.path().extension() == ".json") fs::copy_file(e.path(), domains / e.path().filename());
+  }
   std::vector<std::string> argv{D4GR_SERVER_BIN, "serve",  "--bind",      "127.0.0.1", "--port",    "0",
-                                "--port-file",   port_file, "--db",       db(),        "--domains", D4GR_SOURCE_DIR "/domains",
+                                "--port-file",   port_file, "--db",       db(),        "--domains", domains,
                                 "--workers",     "2",       "--threads",  "2"};
   argv.insert(argv.end(), extra.begin(), extra.end());
   ++starts_;

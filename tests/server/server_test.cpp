@@ -85,6 +85,9 @@ class ServerTest : public ::testing::Test {
   }
   static void TearDownTestSuite() {
     EXPECT_EQ(srv->terminate(), 0) << srv->log();
+    // Tokens never reach the log (not even the access_token query of a WebSocket).
+    const std::string log = srv->log();
+    for (const auto* t : {&admin, &alice, &bob, &carol}) EXPECT_EQ(log.find(*t), std::string::npos);
     delete srv;
     srv = nullptr;
   }
@@ -431,6 +434,17 @@ TEST_F(ServerTest, EveryErrorClassIsAProblemAndWritesNothing) {
   check(bad, 422, "invalid_domain");
   EXPECT_FALSE(bad.json_body()["errors"].empty()) << bad.body;
   EXPECT_EQ(last_seq(id), before);
+  // A valid domain document is accepted, served and usable.
+  json tiny = c.get("/v1/domains/kitchen", admin).json_body();
+  tiny["name"] = "tiny";
+  auto put = c.request("PUT", "/v1/domains/tiny", tiny.dump(), admin);
+  EXPECT_EQ(put.status, 201) << put.body;
+  EXPECT_EQ(c.get("/v1/domains/tiny", alice).json_body().value("name", ""), "tiny");
+  EXPECT_EQ(c.post("/v1/sessions", {{"domain", "tiny"}, {"policy", "htn"}}, alice).status, 201);
+  EXPECT_EQ(c.request("PUT", "/v1/domains/tiny", tiny.dump(), admin).status, 200);
+  check(c.request("PUT", "/v1/domains/other", tiny.dump(), admin), 422, "invalid_domain", "/name");
+  check(c.request("PUT", "/v1/domains/..%2Fescape", tiny.dump(), admin), 404, "not_found");
+  check(c.request("PUT", "/v1/domains/Bad-Name", tiny.dump(), admin), 400, "invalid_parameter");
   // Speech with no open question: recorded and ignored.
   auto s = c.post("/v1/sessions/" + id + "/speech", {{"text", "yes"}}, alice);
   ASSERT_EQ(s.status, 200) << s.body;
