@@ -10,26 +10,12 @@
 #include "d4gr/storage/schema.hpp"
 #include "d4gr/storage/sqlite.hpp"
 #include "d4gr/storage/store.hpp"
+#include "temp_dir.hpp"
 
 namespace d4gr::storage {
 namespace {
 
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (std::filesystem::temp_directory_path() / "d4gr-storage-XXXXXX").string();
-    if (::mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
-    path_ = pattern;
-  }
-  ~TempDir() {
-    std::error_code ignored;
-    std::filesystem::remove_all(path_, ignored);
-  }
-  std::string file(const std::string& name) const { return (path_ / name).string(); }
-
- private:
-  std::filesystem::path path_;
-};
+using test::TempDir;
 
 std::string schema_text(Database& db) {
   std::string out;

@@ -13,26 +13,12 @@
 
 #include "d4gr/storage/sha256.hpp"
 #include "d4gr/storage/sqlite.hpp"
+#include "temp_dir.hpp"
 
 namespace d4gr::storage {
 namespace {
 
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (std::filesystem::temp_directory_path() / "d4gr-storage-XXXXXX").string();
-    if (::mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
-    path_ = pattern;
-  }
-  ~TempDir() {
-    std::error_code ignored;
-    std::filesystem::remove_all(path_, ignored);
-  }
-  std::string file(const std::string& name) const { return (path_ / name).string(); }
-
- private:
-  std::filesystem::path path_;
-};
+using test::TempDir;
 
 SessionRecord make_session(const std::string& id, const std::string& user, std::int64_t created) {
   SessionRecord s;
