@@ -6,8 +6,7 @@
 // reader"), and if even the close cannot be written it is cut after a grace
 // period. Idle connections get a ping at half the idle timeout and are closed
 // with 1001 at the timeout. Close codes: 1000 session ended, 1001 idle or
-// shutdown, 1003 binary frame, 1008 slow reader, 1009 message too big, 1011
-// internal error.
+// shutdown, 1003 binary frame, 1008 slow reader, 1009 message too big.
 #pragma once
 
 #include <chrono>
