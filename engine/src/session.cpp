@@ -48,7 +48,6 @@ Session::Session(std::shared_ptr<const Domain> domain, SessionConfig config, std
     : domain_(domain),
       config_(std::move(config)),
       seed_(seed),
-      planner_rng_(seed),
       recognizer_(domain, config_.recognition, config_.sensor_reliability.value_or(domain->default_reliability)) {}
 
 StepOutcome Session::observe(std::span<const SensorReading> readings, std::optional<Decision> recorded,
@@ -91,8 +90,13 @@ Decision Session::decide(const StepInference& inference, const std::optional<Ora
     case PolicyKind::greedy:
       if (inference.wrong_step_suspected && !inference.candidates.empty()) return ask(d, inference.most_expected);
       return {};
-    case PolicyKind::d4gr:
-      return plan_d4gr(recognizer_, inference, config_.planner, config_.reward, config_.answer_model, planner_rng_).decision;
+    case PolicyKind::d4gr: {
+      // A stream per step, derived from (seed, step): a session restored by
+      // replaying recorded decisions plans its next step exactly as the
+      // uninterrupted session would have.
+      Rng rng(seed_ ^ (0x9e3779b97f4a7c15ULL * static_cast<std::uint64_t>(step_index_)));
+      return plan_d4gr(recognizer_, inference, config_.planner, config_.reward, config_.answer_model, rng).decision;
+    }
   }
   return {};
 }

@@ -5,6 +5,10 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <chrono>
+#include <thread>
+#include <mutex>
+#include <condition_variable>
 #include <filesystem>
 #include <map>
 #include <set>
@@ -70,6 +74,47 @@ void sync_directory(const std::filesystem::path& file) {
   ::close(fd);
 }
 
+// Moves WAL pages into the database file from its own connection, so the
+// writer's commits never pay for a checkpoint (SQLite's automatic checkpoint,
+// switched off on the write connection, would run inside a commit and stall
+// every request queued behind it). PASSIVE: never waits for readers or the writer.
+class Checkpointer {
+ public:
+  Checkpointer(const std::string& path, std::chrono::milliseconds busy_timeout, std::chrono::milliseconds interval)
+      : db_(path, OpenMode::read_write_create), interval_(interval) {
+    db_.set_busy_timeout(busy_timeout);
+    thread_ = std::thread([this] { run(); });
+  }
+  ~Checkpointer() {
+    {
+      std::lock_guard lock(mutex_);
+      stopping_ = true;
+    }
+    cv_.notify_all();
+    thread_.join();
+  }
+  Checkpointer(const Checkpointer&) = delete;
+  Checkpointer& operator=(const Checkpointer&) = delete;
+
+ private:
+  void run() {
+    std::unique_lock lock(mutex_);
+    while (!cv_.wait_for(lock, interval_, [this] { return stopping_; })) {
+      lock.unlock();
+      int frames = 0, done = 0;
+      sqlite3_wal_checkpoint_v2(db_.handle(), nullptr, SQLITE_CHECKPOINT_PASSIVE, &frames, &done);  // best effort
+      lock.lock();
+    }
+  }
+
+  Database db_;
+  std::chrono::milliseconds interval_;
+  std::mutex mutex_;
+  std::condition_variable cv_;
+  bool stopping_ = false;
+  std::thread thread_;
+};
+
 }  // namespace
 
 struct Store::Impl {
@@ -77,6 +122,7 @@ struct Store::Impl {
       : path(std::move(path_in)),
         options(options_in),
         readers(path, options.reader_connections, options.busy_timeout),
+        checkpointer(path, options.busy_timeout, std::chrono::milliseconds(250)),
         writer(std::move(db), WriterOptions{options.queue_capacity, options.max_batch}) {}
 
   std::int64_t clamp_limit(std::int64_t limit) const {
@@ -86,6 +132,7 @@ struct Store::Impl {
   std::string path;
   StoreOptions options;
   mutable ReaderPool readers;
+  Checkpointer checkpointer;  // stopped after the writer
   Writer writer;  // last: destroyed (stopped, joined) first
 };
 
@@ -102,7 +149,7 @@ Store Store::open(const std::string& path, StoreOptions options) {
                        "cannot use WAL journal mode on '" + path + "' (got '" + journal_mode +
                            "'); d4gr needs a database file on a local file system");
   }
-  db.exec("PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON;");
+  db.exec("PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON; PRAGMA wal_autocheckpoint = 0;");
   migrate(db);
   return Store(std::make_unique<Impl>(path, options, std::move(db)));
 }

@@ -249,3 +249,40 @@ TEST(Evaluation, NearNoiselessSingleGoalCorrectStepsReachTheGroundTruth) {
 
 }  // namespace
 }  // namespace d4gr
+
+namespace d4gr {
+namespace {
+
+TEST(Determinism, ReplayingRecordedDecisionsThenPlanningMatchesAnUninterruptedSession) {
+  const auto d = load_domain("kitchen");
+  SessionConfig config;
+  config.policy = PolicyKind::d4gr;
+  config.sensor_reliability = 0.8;
+  config.planner.simulations = 30;
+  World world(d, 0.8, 4);
+  std::vector<std::vector<SensorReading>> readings;
+  for (const char* step : {"turn_on_faucet_1", "use_soap", "rinse_hand", "turn_off_faucet_1", "dry_hand"})
+    readings.push_back(world.execute(*d->find_step(step)));
+  Session live(d, config, 77), restored(d, config, 77);
+  std::vector<Decision> log;
+  for (std::size_t i = 0; i + 1 < readings.size(); ++i) {
+    const auto out = live.observe(readings[i]);
+    log.push_back(out.decision);
+    if (live.open_question()) live.answer("yes");
+  }
+  for (std::size_t i = 0; i + 1 < readings.size(); ++i) {  // the restart: recorded decisions, no planning
+    restored.observe(readings[i], log[i]);
+    if (restored.open_question()) restored.answer("yes");
+  }
+  const auto a = live.observe(readings.back());
+  const auto b = restored.observe(readings.back());
+  EXPECT_EQ(a.decision.kind, b.decision.kind);
+  EXPECT_EQ(a.decision.question.has_value(), b.decision.question.has_value());
+  if (a.decision.question && b.decision.question) {
+    EXPECT_EQ(a.decision.question->step, b.decision.question->step);
+  }
+  EXPECT_EQ(live.belief().summary().goal_probability, restored.belief().summary().goal_probability);
+}
+
+}  // namespace
+}  // namespace d4gr

@@ -98,7 +98,6 @@ class Session {
   std::shared_ptr<const Domain> domain_;
   SessionConfig config_;
   std::uint64_t seed_ = 0;
-  Rng planner_rng_;
   Recognizer recognizer_;
   std::optional<StepInference> held_;      // first half of a step awaiting an answer
   std::optional<Question> open_question_;
