@@ -234,12 +234,18 @@ void rest_api::route(std::shared_ptr<ctx> c) {
       if (what == "history") return allow({"GET"}) ? get_history(*c, id) : void();
       if (what == "ws") {
         // Reached only without an Upgrade header.
+        if (!allow({"GET"})) return;
         auto who = authenticate(*c);
         if (!who) return;
         if (!visible_session(*c, *who, id)) return;
         http_response r = problem_response(
             {errc::invalid_parameter, "this endpoint is a WebSocket: send a GET with Upgrade: websocket"}, c->req);
         r.status = 426;
+        // RFC 9457: the body's status must be the response's.
+        if (auto body = json::parse(r.body, nullptr, false); body.is_object()) {
+          body["status"] = r.status;
+          r.body = body.dump();
+        }
         r.headers.emplace_back("Upgrade", "websocket");
         return c->send(std::move(r));
       }
