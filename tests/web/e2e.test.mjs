@@ -179,8 +179,7 @@ test('the simulator plays a scenario with a wrong step into a new session', asyn
   await page.selectOption('#sim-scenario', 'kitchen/case07.json');
   await page.selectOption('#sim-reliability', '1');
   // always_ask: every step is asked about, so the simulated person's answers
-  // are exercised. The default d4gr policy is played in the last (todo) test:
-  // on this scenario the engine's planner crashes the server.
+  // are exercised. The default d4gr policy is played in the last test.
   await page.selectOption('#sim-policy', 'always_ask');
   await page.fill('#sim-delay', '150');
   await page.fill('#sim-user', 'ann');
@@ -349,7 +348,7 @@ test('no page errors', () => {
 // kitchen case 7 under the d4gr policy at reliability 1, seed 1, answered
 // truthfully, crashes d4gr-server with SIGSEGV in d4gr::complete_step called
 // from the POUCT planner (D4grModel::step) on the 7th sensor event.
-test('the simulator plays case 7 under the default d4gr policy', { todo: 'engine: planner SIGSEGV in complete_step' }, async () => {
+test('the simulator plays case 7 under the default d4gr policy', async () => {
   await endAll('ann');
   const ctx = await browser.newContext(DESK);
   const page = await ctx.newPage();

@@ -219,7 +219,7 @@ test('no token: 401 problem on every authenticated operation', async () => {
 test('undocumented methods: 405 with Allow naming exactly the documented ones', async () => {
   for (const [path, item] of Object.entries(spec.paths)) {
     if (path === '/') continue;  // static files: any other method is 404 not_found
-    if (path.endsWith('/ws')) continue;  // see the todo test below
+    if (path.endsWith('/ws')) continue;  // its own tests below
     const allowed = METHODS.filter((m) => item[m]).map((m) => m.toUpperCase());
     const concrete = path.replace('{id}', open).replace('{name}', 'kitchen');
     for (const m of METHODS.map((x) => x.toUpperCase()).filter((x) => !allowed.includes(x))) {
@@ -303,17 +303,16 @@ test('documented errors: 400, 403, 404, 409, 413, 422, 426 with the documented c
   assert.equal(ws404.status, 404);
 });
 
-// Known server bugs when this was written, kept visible as todo tests:
-// the 426 body says "status": 400 (RFC 9457: the problem's status is the
-// HTTP status), and any other method on the WebSocket route is 426, not 405.
-test('a plain GET of the WebSocket route: 426 with Upgrade and a problem body', { todo: 'server: problem status 400 on a 426 reply' }, async () => {
+// The WebSocket route without an upgrade: 426 whose problem status is the
+// HTTP status (RFC 9457), and 405 for any other method.
+test('a plain GET of the WebSocket route: 426 with Upgrade and a problem body', async () => {
   const plain = await srv.api('GET', `/v1/sessions/${open}/ws`, device);
   assert.equal(plain.status, 426);
   assert.equal(plain.headers.get('upgrade'), 'websocket');
   check('/v1/sessions/{id}/ws', 'GET', plain);
 });
 
-test('other methods on the WebSocket route: 405 with Allow: GET', { todo: 'server: answers 426 to POST/PUT/DELETE/PATCH on /ws' }, async () => {
+test('other methods on the WebSocket route: 405 with Allow: GET', async () => {
   for (const m of ['POST', 'PUT', 'DELETE', 'PATCH']) {
     const r = await srv.api(m, `/v1/sessions/${open}/ws`, device, m === 'DELETE' ? undefined : {});
     assert.equal(r.status, 405, `${m}: ${r.status}`);
