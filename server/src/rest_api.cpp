@@ -438,18 +438,28 @@ void rest_api::end_session(std::shared_ptr<ctx> c, const std::string& id) {
   });
 }
 
-void rest_api::post_event(std::shared_ptr<ctx> c, const std::string& id) {
-  auto who = authenticate(*c);
-  if (!who) return;
-  auto rec = visible_session(*c, *who, id);
-  if (!rec) return;
-  if (!who->can_write(rec->user_id)) return c->fail({errc::forbidden, "this token may read this session but not send to it"});
+std::shared_ptr<live_session> rest_api::writable_session(ctx& c, const std::string& id, const char* what) {
+  auto who = authenticate(c);
+  if (!who) return nullptr;
+  auto rec = visible_session(c, *who, id);
+  if (!rec) return nullptr;
+  if (!who->can_write(rec->user_id)) {
+    c.fail({errc::forbidden, "this token may read this session but not send to it"});
+    return nullptr;
+  }
   auto live = s_.sessions.find(id);
   if (!live) {
     if (rec->status == storage::SessionStatus::ended)
-      return c->fail({errc::session_ended, "session " + id + " has ended; it accepts no more events"});
-    return c->fail({errc::internal, "session " + id + " is not loaded on this server"});
+      c.fail({errc::session_ended, "session " + id + " has ended; it accepts no more " + what});
+    else
+      c.fail({errc::internal, "session " + id + " is not loaded on this server"});
   }
+  return live;
+}
+
+void rest_api::post_event(std::shared_ptr<ctx> c, const std::string& id) {
+  auto live = writable_session(*c, id, "events");
+  if (!live) return;
   auto doc = api::parse_document(c->req.body, json_limits(s_.config.limits));
   if (!doc) return c->fail(doc.problem());
   auto ev = api::parse_sensor_event(*doc, live->domain());
@@ -461,17 +471,8 @@ void rest_api::post_event(std::shared_ptr<ctx> c, const std::string& id) {
 }
 
 void rest_api::post_speech(std::shared_ptr<ctx> c, const std::string& id) {
-  auto who = authenticate(*c);
-  if (!who) return;
-  auto rec = visible_session(*c, *who, id);
-  if (!rec) return;
-  if (!who->can_write(rec->user_id)) return c->fail({errc::forbidden, "this token may read this session but not send to it"});
-  auto live = s_.sessions.find(id);
-  if (!live) {
-    if (rec->status == storage::SessionStatus::ended)
-      return c->fail({errc::session_ended, "session " + id + " has ended; it accepts no more speech"});
-    return c->fail({errc::internal, "session " + id + " is not loaded on this server"});
-  }
+  auto live = writable_session(*c, id, "speech");
+  if (!live) return;
   auto doc = api::parse_document(c->req.body, json_limits(s_.config.limits));
   if (!doc) return c->fail(doc.problem());
   auto sp = api::parse_speech(*doc, json_limits(s_.config.limits));

@@ -113,6 +113,10 @@ class rest_api {
   void list_sessions(ctx& c);
   void get_session(ctx& c, const std::string& id);
   void end_session(std::shared_ptr<ctx> c, const std::string& id);
+  // The loaded session `id` if this token may send to it; otherwise answers
+  // the request (404, 403, 409 ended, 500 not loaded) and returns nullptr.
+  // `what` names the input in the 409 message ("events", "speech").
+  std::shared_ptr<live_session> writable_session(ctx& c, const std::string& id, const char* what);
   void post_event(std::shared_ptr<ctx> c, const std::string& id);
   void post_speech(std::shared_ptr<ctx> c, const std::string& id);
   void get_belief(std::shared_ptr<ctx> c, const std::string& id, bool next_instruction);
