@@ -762,26 +762,6 @@ void Recognizer::finish_step() {
   summary_.bad_sensors = bad_sensors_;
 }
 
-Recognizer Recognizer::sampled(Rng& rng, int count) const {
-  Recognizer out(*this, std::vector<Explanation>{});
-  std::vector<double> weights;
-  weights.reserve(explanations_.size());
-  for (const auto& e : explanations_) weights.push_back(e.probability);
-  for (int k = 0; k < count; ++k) {
-    const int i = rng.weighted(weights);
-    if (i < 0) break;
-    out.explanations_.push_back(explanations_[idx(i)]);
-    weights[idx(i)] = 0.0;
-  }
-  double total = 0.0;
-  for (const auto& e : out.explanations_) total += e.probability;
-  for (auto& e : out.explanations_) {
-    e.probability = total > 0.0 ? e.probability / total : 0.0;
-    reset_pending_weights(e);
-  }
-  return out;
-}
-
 Recognizer Recognizer::restricted_to(std::size_t index) const {
   Recognizer out(*this, std::vector<Explanation>{explanations_.at(index)});
   out.explanations_.front().probability = 1.0;

@@ -73,7 +73,6 @@ struct PlannerConfig {
   double mistake_probability = 0.05;       // person takes a random step
   double spurious_reading_probability = 0.01;  // a reading no effect of the step explains
   double answer_accuracy = 0.99;           // the paper's language table
-  int belief_explanations = 1;             // explanations sampled into a simulated belief
   int simulated_explanation_cap = 4;       // most probable explanations a simulated belief keeps per step
 };
 

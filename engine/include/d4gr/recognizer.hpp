@@ -18,7 +18,6 @@
 
 #include "d4gr/config.hpp"
 #include "d4gr/domain.hpp"
-#include "d4gr/rng.hpp"
 #include "d4gr/task_tree.hpp"
 
 namespace d4gr {
@@ -95,9 +94,6 @@ class Recognizer {
   }
 
   const std::vector<Explanation>& explanations() const { return explanations_; }
-  // A copy holding at most `count` explanations drawn in proportion to their
-  // probability (without replacement), renormalised: a planner's sampled state.
-  Recognizer sampled(Rng& rng, int count) const;
   // A copy holding only explanation `index`, renormalised.
   Recognizer restricted_to(std::size_t index) const;
   // Caps the explanations kept after each later step (see RecognitionConfig).
