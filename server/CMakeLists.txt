@@ -11,6 +11,7 @@ add_library(d4gr_server_core STATIC
   src/live_session.cpp
   src/logger.cpp
   src/metrics.cpp
+  src/request_target.cpp
   src/rest_api.cpp
   src/server.cpp
   src/session_manager.cpp
