@@ -15,7 +15,7 @@ struct Entry {
   int status;
 };
 
-constexpr std::array<Entry, 28> table{{
+constexpr std::array<Entry, 32> table{{
     {errc::malformed_json, "malformed_json", "The body is not valid JSON", 400},
     {errc::json_too_deep, "json_too_deep", "The JSON document is nested too deeply", 400},
     {errc::invalid_parameter, "invalid_parameter", "A query parameter is invalid", 400},
@@ -44,6 +44,10 @@ constexpr std::array<Entry, 28> table{{
     {errc::storage_busy, "storage_busy", "The store is busy; retry shortly", 503},
     {errc::shutting_down, "shutting_down", "The server is shutting down", 503},
     {errc::not_ready, "not_ready", "The server is not ready yet", 503},
+    {errc::malformed_request, "malformed_request", "The HTTP request cannot be parsed", 400},
+    {errc::storage_unavailable, "storage_unavailable", "The store cannot write now; retry later", 503},
+    {errc::too_many_connections, "too_many_connections", "The server holds as many connections as it may", 503},
+    {errc::precondition_failed, "precondition_failed", "A precondition of the request failed", 412},
 }};
 
 const Entry& entry(errc e) noexcept {

@@ -65,7 +65,8 @@ std::vector<Flag> flags_of(Config& c) {
   return {
       str("bind", c.bind), num("port", c.port), str("port-file", c.port_file), str("db", c.db),
       str("domains", c.domains), str("web", c.web), num("threads", c.threads), num("workers", c.workers),
-      str("log-level", c.log_level), boo("access-log", c.access_log), num("shutdown-timeout", c.shutdown_timeout_s),
+      str("log-level", c.log_level), boo("access-log", c.access_log), boo("access-log-probes", c.access_log_probes),
+      str("cors-origin", c.cors_origin), num("shutdown-timeout", c.shutdown_timeout_s),
       num("token-cache-ms", c.token_cache_ms), num("store-queue", c.store_queue), num("store-batch", c.store_batch),
       num("max-body-bytes", l.max_body_bytes), num("max-domain-bytes", l.max_domain_bytes),
       num("max-header-bytes", l.max_header_bytes), num("max-json-depth", l.max_json_depth),
@@ -86,11 +87,16 @@ std::string env_name(const char* flag) {
 
 }  // namespace
 
+Config default_config() {
+  Config c;
+  const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
+  c.workers = static_cast<int>(hw);
+  c.threads = static_cast<int>(std::max(1u, hw / 2));
+  return c;
+}
+
 std::optional<std::string> parse_config(const std::vector<std::string>& args, Config& config,
                                         std::vector<std::string>& rest) {
-  const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
-  config.workers = static_cast<int>(hw);
-  config.threads = static_cast<int>(std::max(1u, hw / 2));
   auto flags = flags_of(config);
   // The environment first, so flags override it.
   for (auto& f : flags)
@@ -123,12 +129,15 @@ std::optional<std::string> parse_config(const std::vector<std::string>& args, Co
   if (config.threads < 1 || config.workers < 1) return std::string("--threads and --workers must be at least 1");
   if (config.limits.events_per_second <= 0 || config.limits.events_burst < 1)
     return std::string("--events-per-second must be > 0 and --events-burst >= 1");
+  if (config.token_cache_ms < 0) return std::string("--token-cache-ms must not be negative");
+  if (config.shutdown_timeout_s < 1) return std::string("--shutdown-timeout must be at least 1");
+  if (config.limits.http_timeout_s < 1) return std::string("--http-timeout must be at least 1");
   if (config.limits.ws_idle_timeout_s < 1) return std::string("--ws-idle-timeout must be at least 1");
   return std::nullopt;
 }
 
 std::string config_help() {
-  Config c;
+  Config c = default_config();
   std::ostringstream o;
   for (auto& f : flags_of(c)) o << "  --" << f.name << "  (" << env_name(f.name) << ", default " << f.show() << ")\n";
   return o.str();

@@ -29,7 +29,9 @@ struct Limits {
   int ws_idle_timeout_s = 60;                     // no traffic (pings are sent at half of it)
   int http_timeout_s = 30;                        // per request read/write
   std::int64_t max_page = 1000;                   // history and list pages
-  std::size_t max_connections = 20000;            // accepted sockets at once
+  // Accepted sockets at once; 0 = the descriptor limit less a reserve (the
+  // store, the log, the acceptor's spare), so the limit acts before EMFILE.
+  std::size_t max_connections = 0;
 };
 
 struct Config {
@@ -43,6 +45,8 @@ struct Config {
   int workers = 2;                // engine worker threads
   std::string log_level = "info"; // debug, info, warn, error
   bool access_log = true;
+  bool access_log_probes = false; // also log /healthz, /readyz and /metrics (probes are many and say little)
+  std::string cors_origin;        // comma-separated origins allowed to call the API from a browser; "*" any; "" none
   int shutdown_timeout_s = 10;
   int token_cache_ms = 5000;      // a revoked token stops working within this
   std::size_t store_queue = 8192;
@@ -50,12 +54,15 @@ struct Config {
   Limits limits;
 };
 
+// The defaults on this machine: threads = cores / 2, workers = cores.
+Config default_config();
+
 // Parses `args` (flags after the sub-command) over the environment. Unknown
 // flags and bad values return an error message; `rest` gets positional args.
 std::optional<std::string> parse_config(const std::vector<std::string>& args, Config& config,
                                         std::vector<std::string>& rest);
 
-// One line per flag: name, variable, default. For --help.
+// One line per flag: name, variable, default (as default_config() has it). For --help.
 std::string config_help();
 
 }  // namespace d4gr::server

@@ -1,5 +1,11 @@
 #include "domain_registry.hpp"
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 
@@ -9,6 +15,45 @@ namespace d4gr::server {
 
 namespace fs = std::filesystem;
 
+namespace {
+
+// Writes `text` to `path` and fsyncs it; an error message on failure.
+std::optional<std::string> write_durably(const fs::path& path, const std::string& text) {
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+  if (fd < 0) return std::string("open: ") + std::strerror(errno);
+  std::size_t done = 0;
+  while (done < text.size()) {
+    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const std::string err = std::string("write: ") + std::strerror(errno);
+      ::close(fd);
+      return err;
+    }
+    done += static_cast<std::size_t>(n);
+  }
+  if (::fsync(fd) != 0) {
+    const std::string err = std::string("fsync: ") + std::strerror(errno);
+    ::close(fd);
+    return err;
+  }
+  if (::close(fd) != 0) return std::string("close: ") + std::strerror(errno);
+  return std::nullopt;
+}
+
+// A rename is durable once the directory holding it is synced.
+std::optional<std::string> sync_directory(const fs::path& dir) {
+  const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0) return std::string("open directory: ") + std::strerror(errno);
+  const int rc = ::fsync(fd);
+  const int saved = errno;
+  ::close(fd);
+  if (rc != 0) return std::string("fsync directory: ") + std::strerror(saved);
+  return std::nullopt;
+}
+
+}  // namespace
+
 std::vector<std::string> domain_registry::load_all() {
   std::vector<std::string> errors;
   std::map<std::string, std::shared_ptr<const Domain>> loaded;
@@ -16,7 +61,8 @@ std::vector<std::string> domain_registry::load_all() {
   if (!fs::is_directory(dir_, ec)) return {"domains directory \"" + dir_ + "\" does not exist"};
   std::vector<fs::path> files;
   for (const auto& e : fs::directory_iterator(dir_, ec))
-    if (e.is_regular_file() && e.path().extension() == ".json") files.push_back(e.path());
+    if (e.is_regular_file() && e.path().extension() == ".json" && e.path().filename().string().front() != '.')
+      files.push_back(e.path());
   std::sort(files.begin(), files.end());
   for (const auto& f : files) {
     auto r = api::load_domain_file(f.string());
@@ -65,17 +111,28 @@ std::optional<api::Problem> domain_registry::put(const std::string& name, const 
     return api::Problem{api::errc::invalid_domain,
                         "/name \"" + d->name + "\" differs from the name in the path \"" + name + "\"", "/name"};
   // Persist first: a domain the server would forget on restart is not accepted.
+  // One writer at a time, so the file on disk and the registry agree on the
+  // last PUT; each write has its own temp name, so a crash never leaves a
+  // half file under the real name and two writers never share one.
+  std::lock_guard write_lock(write_mutex_);
+  static std::atomic<std::uint64_t> counter{0};
   const fs::path target = fs::path(dir_) / (name + ".json");
-  const fs::path tmp = fs::path(dir_) / ("." + name + ".json.tmp");
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    out << document.dump(2) << "\n";
-    out.flush();
-    if (!out) return api::Problem{api::errc::internal, "could not write the domain file"};
+  const fs::path tmp = fs::path(dir_) / ("." + name + ".json." + std::to_string(::getpid()) + "." +
+                                         std::to_string(++counter) + ".tmp");
+  if (auto err = write_durably(tmp, document.dump(2) + "\n")) {
+    std::error_code ignored;
+    fs::remove(tmp, ignored);
+    return api::Problem{api::errc::storage_unavailable, "could not write the domain file: " + *err};
   }
   std::error_code ec;
   fs::rename(tmp, target, ec);
-  if (ec) return api::Problem{api::errc::internal, "could not install the domain file: " + ec.message()};
+  if (ec) {
+    std::error_code ignored;
+    fs::remove(tmp, ignored);
+    return api::Problem{api::errc::storage_unavailable, "could not install the domain file: " + ec.message()};
+  }
+  if (auto err = sync_directory(dir_))
+    return api::Problem{api::errc::storage_unavailable, "could not sync the domains directory: " + *err};
   std::lock_guard lock(mutex_);
   created = domains_.count(name) == 0;
   domains_[name] = d;

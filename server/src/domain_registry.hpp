@@ -4,8 +4,10 @@
 //
 // Every *.json file at the top of the domains directory is loaded at start;
 // any file that does not validate stops the start (nothing half-loaded).
-// A PUT writes `<dir>/<name>.json` atomically (write beside, rename) so the
-// domain survives a restart.
+// A PUT writes `<dir>/<name>.json` atomically and durably (a uniquely named
+// file beside it, fsync, rename, fsync of the directory) before it answers,
+// so an acknowledged domain survives a crash. Files starting with "." (temp
+// files a crash left behind) are never loaded.
 #pragma once
 
 #include <map>
@@ -39,6 +41,7 @@ class domain_registry {
  private:
   std::string dir_;
   mutable std::mutex mutex_;
+  std::mutex write_mutex_;  // one PUT writes at a time
   std::map<std::string, std::shared_ptr<const Domain>> domains_;
 };
 

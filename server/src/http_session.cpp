@@ -1,34 +1,14 @@
 #include "http_session.hpp"
 
+#include "request_target.hpp"
 #include "websocket_session.hpp"
 
 namespace d4gr::server {
 
 namespace {
 
-int hex_value(char c) {
-  if (c >= '0' && c <= '9') return c - '0';
-  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
-  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
-  return -1;
-}
-
-std::string url_decode(std::string_view s, bool plus_is_space) {
-  std::string out;
-  out.reserve(s.size());
-  for (std::size_t i = 0; i < s.size(); ++i) {
-    if (s[i] == '%' && i + 2 < s.size()) {
-      int h = hex_value(s[i + 1]), l = hex_value(s[i + 2]);
-      if (h >= 0 && l >= 0) {
-        out.push_back(static_cast<char>(h * 16 + l));
-        i += 2;
-        continue;
-      }
-    }
-    out.push_back(plus_is_space && s[i] == '+' ? ' ' : s[i]);
-  }
-  return out;
-}
+constexpr auto drain_time = std::chrono::seconds(2);
+constexpr std::size_t drain_bytes = 64 * 1024 * 1024;
 
 bool valid_request_id(std::string_view s) {
   if (s.empty() || s.size() > 64) return false;
@@ -44,27 +24,47 @@ std::string next_request_id() {
   return "req_" + prefix + "_" + std::to_string(++counter);
 }
 
+// Errors of the HTTP parser itself (the client sent something that is not
+// HTTP/1.1), as opposed to the connection ending or timing out.
+bool is_parse_error(const error_code& ec) {
+  if (ec.category() != http::make_error_code(http::error::bad_method).category()) return false;
+  return ec != http::error::end_of_stream && ec != http::error::partial_message && ec != http::error::need_more &&
+         ec != http::error::header_limit && ec != http::error::body_limit && ec != http::error::need_buffer;
+}
+
+// Header values are printable ASCII on the wire, but a client may send any
+// byte: keep what a JSON string and a log line can carry safely.
+std::string header_text(std::string_view v, std::size_t max = 1024) {
+  std::string out;
+  for (char c : v.substr(0, max))
+    if (static_cast<unsigned char>(c) >= 0x20 && static_cast<unsigned char>(c) < 0x7f) out.push_back(c);
+  return out;
+}
+
 }  // namespace
 
-http_session::http_session(tcp::socket&& socket, std::shared_ptr<shared_state> state)
-    : stream_(std::move(socket)), state_(std::move(state)) {
+http_session::http_session(tcp::socket&& socket, std::shared_ptr<shared_state> state, bool over_limit)
+    : stream_(std::move(socket)), state_(std::move(state)), over_limit_(over_limit) {
   error_code ec;
   auto ep = stream_.socket().remote_endpoint(ec);
   if (!ec) remote_ = ep.address().to_string();
   state_->stats.http_connections++;
   state_->connections++;
-  counted_ = true;
 }
 
 http_session::~http_session() {
-  if (counted_) {
-    state_->stats.http_connections--;
-    state_->connections--;
-  }
+  state_->stats.http_connections--;
+  state_->connections--;
 }
 
 void http_session::run() {
-  net::dispatch(stream_.get_executor(), beast::bind_front_handler(&http_session::do_read, shared_from_this()));
+  auto self = shared_from_this();
+  net::dispatch(stream_.get_executor(), [self] {
+    if (!self->over_limit_) return self->do_read();
+    api::Problem p{api::errc::too_many_connections, "the server holds as many connections as it may; retry shortly"};
+    p.retry_after = 1;
+    self->refuse(p, true);
+  });
 }
 
 void http_session::do_read() {
@@ -84,11 +84,13 @@ void http_session::on_header(error_code ec, std::size_t) {
     return refuse({api::errc::headers_too_large,
                    "the request line and headers exceed " + std::to_string(state_->config.limits.max_header_bytes) + " bytes"},
                   true);
-  if (ec) return;  // timeout, reset, garbage: drop the connection
-  const auto& req = parser_->get();
-  const auto& l = state_->config.limits;
-  const bool domain_put = req.method() == http::verb::put && req.target().starts_with("/v1/domains/");
-  const std::size_t limit = domain_put ? l.max_domain_bytes : l.max_body_bytes;
+  if (is_parse_error(ec))
+    return refuse({api::errc::malformed_request, "the request is not valid HTTP/1.1: " + ec.message()}, true);
+  if (ec) return;  // timeout, reset: nobody to answer
+  std::string error;
+  auto plain = plain_request(error);
+  if (!plain) return refuse({api::errc::malformed_request, error}, true);
+  const std::size_t limit = state_->api.body_limit(plain->method, plain->segments);
   if (auto len = parser_->content_length(); len && *len > limit)
     return refuse({api::errc::body_too_large,
                    "the body has " + std::to_string(*len) + " bytes; at most " + std::to_string(limit) + " are accepted"},
@@ -100,33 +102,30 @@ void http_session::on_header(error_code ec, std::size_t) {
 void http_session::on_read(error_code ec, std::size_t) {
   if (ec == http::error::body_limit)
     return refuse({api::errc::body_too_large, "the body is larger than allowed for this endpoint"}, true);
+  if (is_parse_error(ec))
+    return refuse({api::errc::malformed_request, "the request body is not valid HTTP/1.1 framing: " + ec.message()}, true);
   if (ec) return;
   dispatch_request();
 }
 
-http_request http_session::plain_request() const {
-  http_request r;
+std::optional<http_request> http_session::plain_request(std::string& error) const {
   const auto& req = parser_->get();
-  r.method = std::string(req.method_string());
-  r.target = std::string(req.target());
-  const std::string_view target = req.target();
-  const auto q = target.find('?');
-  r.path = url_decode(target.substr(0, q), false);
-  if (q != std::string_view::npos) {
-    std::string_view rest = target.substr(q + 1);
-    while (!rest.empty()) {
-      auto amp = rest.find('&');
-      std::string_view kv = rest.substr(0, amp);
-      auto eq = kv.find('=');
-      std::string k = url_decode(kv.substr(0, eq), true);
-      std::string v = eq == std::string_view::npos ? std::string() : url_decode(kv.substr(eq + 1), true);
-      if (!k.empty()) r.query.emplace(std::move(k), std::move(v));
-      if (amp == std::string_view::npos) break;
-      rest = rest.substr(amp + 1);
-    }
+  auto target = parse_target(req.target());
+  if (auto* e = std::get_if<std::string>(&target)) {
+    error = *e;
+    return std::nullopt;
   }
+  auto& t = std::get<RequestTarget>(target);
+  http_request r;
+  r.method = header_text(req.method_string(), 16);
+  r.path = std::move(t.path);
+  r.segments = std::move(t.segments);
+  r.query = std::move(t.query);
   r.authorization = std::string(req[http::field::authorization]);
   r.websocket_protocols = std::string(req[http::field::sec_websocket_protocol]);
+  r.origin = header_text(req[http::field::origin], 256);
+  r.cors_method = header_text(req[http::field::access_control_request_method], 32);
+  r.if_none_match = header_text(req[http::field::if_none_match], 256);
   const auto rid = req["X-Request-Id"];
   r.request_id = valid_request_id(rid) ? std::string(rid) : next_request_id();
   r.remote = remote_;
@@ -136,8 +135,15 @@ http_request http_session::plain_request() const {
 void http_session::dispatch_request() {
   state_->active_requests++;
   auto& req = parser_->get();
-  http_request plain = plain_request();
+  std::string error;
+  auto parsed = plain_request(error);  // parsed on the header already; cannot fail now
+  if (!parsed) {
+    state_->active_requests--;
+    return refuse({api::errc::malformed_request, error}, true);
+  }
+  http_request plain = std::move(*parsed);
   const bool keep_alive = req.keep_alive();
+  head_ = req.method() == http::verb::head;
   auto self = shared_from_this();
   if (websocket::is_upgrade(req)) {
     auto refuse_fn = [self](http_response r) {
@@ -164,36 +170,81 @@ void http_session::refuse(const api::Problem& p, bool close) {
   state_->active_requests++;
   http_request plain;
   plain.request_id = next_request_id();
+  plain.method = "GET";
+  std::string route = "unmatched";
   if (parser_ && parser_->is_header_done()) {
-    plain.method = std::string(parser_->get().method_string());
-    plain.path = url_decode(std::string_view(parser_->get().target()).substr(0, parser_->get().target().find('?')), false);
+    std::string ignored;
+    if (auto parsed = plain_request(ignored)) {
+      route = rest_api::route_of(parsed->segments);
+      plain.method = parsed->method;
+      plain.path = parsed->path;
+      plain.origin = parsed->origin;
+      plain.request_id = parsed->request_id;
+    }
   }
-  state_->api.record(plain, rest_api::route_of(plain.method, plain.path), p.status());
+  state_->api.record(plain, route, p.status());
   http_response r = state_->api.problem_response(p, plain);
   r.headers.emplace_back("X-Request-Id", plain.request_id);
+  state_->api.add_cors(plain.origin, r);
+  head_ = false;
   write(std::move(r), close);
 }
 
-void http_session::write(http_response res, bool close) {
-  auto out = std::make_shared<http::response<http::string_body>>();
-  out->version(11);
-  out->result(static_cast<unsigned>(res.status));
-  out->set(http::field::server, "d4gr");
-  out->set(http::field::content_type, res.content_type);
-  out->set(http::field::cache_control, "no-store");
-  for (auto& [k, v] : res.headers) out->set(k, v);
-  out->body() = std::move(res.body);
-  out->keep_alive(!close);
-  out->prepare_payload();
-  res_ = out;
+template <class Message>
+void http_session::send(std::shared_ptr<Message> msg, bool close) {
+  res_ = msg;
   stream_.expires_after(std::chrono::seconds(state_->config.limits.http_timeout_s));
-  // Write the response.
-  http::async_write(stream_, *res_, beast::bind_front_handler(&http_session::on_write, shared_from_this(), close));
+  http::async_write(stream_, *msg, beast::bind_front_handler(&http_session::on_write, shared_from_this(), close));
+}
+
+void http_session::write(http_response res, bool close) {
+  auto head_fields = [&](auto& out) {
+    out.version(11);
+    out.result(static_cast<unsigned>(res.status));
+    out.set(http::field::server, "d4gr");
+    if (!res.content_type.empty()) out.set(http::field::content_type, res.content_type);
+    out.set(http::field::cache_control, res.cache_control);
+    for (auto& [k, v] : res.headers) out.insert(k, v);
+    out.keep_alive(!close);
+  };
+  if (!res.file.empty()) {
+    // Streamed from disk, never read into memory.
+    error_code ec;
+    http::file_body::value_type body;
+    body.open(res.file.c_str(), beast::file_mode::scan, ec);
+    if (ec) {
+      res = state_->api.problem_response({api::errc::not_found, "the file could not be opened"}, http_request{});
+      res.file.clear();
+    } else if (head_) {
+      auto out = std::make_shared<http::response<http::empty_body>>();
+      head_fields(*out);
+      out->content_length(body.size());
+      return send(out, close);
+    } else {
+      auto out = std::make_shared<http::response<http::file_body>>();
+      head_fields(*out);
+      out->body() = std::move(body);
+      out->prepare_payload();
+      return send(out, close);
+    }
+  }
+  if (head_ || res.status == 304 || res.status == 204) {
+    auto out = std::make_shared<http::response<http::empty_body>>();
+    head_fields(*out);
+    if (head_ && res.status != 304 && res.status != 204) out->content_length(res.body.size());
+    return send(out, close);
+  }
+  auto out = std::make_shared<http::response<http::string_body>>();
+  head_fields(*out);
+  out->body() = std::move(res.body);
+  out->prepare_payload();
+  send(out, close);
 }
 
 void http_session::on_write(bool close, error_code ec, std::size_t) {
   state_->active_requests--;
   res_.reset();
+  head_ = false;
   if (ec) return;
   if (close) return do_close();
   do_read();
@@ -202,6 +253,19 @@ void http_session::on_write(bool close, error_code ec, std::size_t) {
 void http_session::do_close() {
   error_code ec;
   stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+  if (ec) return;
+  // Unread bytes at close() make the kernel send a reset, which can destroy
+  // the answer before the client reads it: read until the client closes.
+  stream_.expires_after(drain_time);
+  drain();
+}
+
+void http_session::drain() {
+  stream_.async_read_some(net::buffer(scratch_), [self = shared_from_this()](error_code ec, std::size_t n) {
+    self->drained_ += n;
+    if (ec || self->drained_ > drain_bytes) return;  // EOF, deadline or enough: the destructor closes
+    self->drain();
+  });
 }
 
 }  // namespace d4gr::server

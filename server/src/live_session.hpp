@@ -47,8 +47,9 @@ class watcher {
   virtual ~watcher() = default;
   // Thread-safe. Queues one frame (JSON text) carrying `seq`.
   virtual void deliver(std::shared_ptr<const std::string> frame, std::int64_t seq) = 0;
-  // Thread-safe. Sends what is queued, then closes with `code` and `reason`.
-  virtual void finish(std::uint16_t code, std::string reason) = 0;
+  // Thread-safe. Sends what is queued, then closes with `code` and `reason`;
+  // `urgent` (shutdown) drops the queued frames so the close goes out now.
+  virtual void finish(std::uint16_t code, std::string reason, bool urgent = false) = 0;
 };
 
 // What every session uses; owned by the server, outlives every session.

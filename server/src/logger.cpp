@@ -41,12 +41,29 @@ log_level logger::level_from_string(std::string_view s) {
 
 void logger::log(log_level l, std::string_view msg, nlohmann::json fields) {
   if (!enabled(l)) return;
+  std::uint64_t suppressed = 0;
+  if (l >= log_level::warn) {
+    std::lock_guard lock(mutex_);
+    auto& w = windows_[std::string(msg)];
+    const auto now = std::chrono::steady_clock::now();
+    if (now - w.start >= std::chrono::seconds(1)) {
+      w.start = now;
+      w.lines = 0;
+    }
+    if (++w.lines > burst) {
+      ++w.suppressed;
+      return;
+    }
+    suppressed = w.suppressed;
+    w.suppressed = 0;
+  }
   nlohmann::json line;
   line["ts"] = now_iso();
   line["level"] = name_of(l);
   line["msg"] = msg;
   if (fields.is_object())
     for (auto it = fields.begin(); it != fields.end(); ++it) line[it.key()] = std::move(it.value());
+  if (suppressed > 0) line["suppressed"] = suppressed;
   const std::string text = line.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
   std::lock_guard lock(mutex_);
   std::fwrite(text.data(), 1, text.size(), out_);

@@ -64,7 +64,7 @@ int token_command(std::vector<std::string> args) {
   auto users = take_repeated(args, "user");
   auto scopes = take_repeated(args, "scope");
   auto labels = take_repeated(args, "label");
-  Config cfg;
+  Config cfg = default_config();
   std::vector<std::string> rest;
   if (auto err = parse_config(args, cfg, rest)) return std::fprintf(stderr, "d4gr-server: %s\n", err->c_str()), 2;
   if (verb == "create") {
@@ -108,7 +108,7 @@ int token_command(std::vector<std::string> args) {
 }
 
 int backup_command(std::vector<std::string> args) {
-  Config cfg;
+  Config cfg = default_config();
   std::vector<std::string> rest;
   if (auto err = parse_config(args, cfg, rest)) return std::fprintf(stderr, "d4gr-server: %s\n", err->c_str()), 2;
   if (rest.size() != 1) return std::fprintf(stderr, "usage: d4gr-server backup PATH --db DB\n"), 2;
@@ -130,7 +130,7 @@ int main(int argc, char** argv) {
   if (cmd == "token") return token_command(std::move(args));
   if (cmd == "backup") return backup_command(std::move(args));
   if (cmd != "serve") return usage(), 2;
-  Config cfg;
+  Config cfg = default_config();
   std::vector<std::string> rest;
   if (auto err = parse_config(args, cfg, rest)) return std::fprintf(stderr, "d4gr-server: %s\n", err->c_str()), 2;
   if (!rest.empty()) return std::fprintf(stderr, "d4gr-server: unexpected argument \"%s\"\n", rest[0].c_str()), 2;

@@ -6,6 +6,10 @@
 #include <fstream>
 #include <sstream>
 
+#include <ctime>
+
+#include "request_target.hpp"
+
 #include "d4gr/api/domain_json.hpp"
 #include "d4gr/api/messages.hpp"
 
@@ -16,21 +20,6 @@ using api::errc;
 using api::Problem;
 
 namespace {
-
-std::vector<std::string> segments(const std::string& path) {
-  std::vector<std::string> out;
-  std::string cur;
-  for (std::size_t i = 1; i <= path.size(); ++i) {
-    if (i == path.size() || path[i] == '/') {
-      out.push_back(cur);
-      cur.clear();
-    } else {
-      cur.push_back(path[i]);
-    }
-  }
-  if (!out.empty() && out.back().empty()) out.pop_back();  // trailing slash
-  return out;
-}
 
 api::JsonLimits json_limits(const Limits& l) {
   api::JsonLimits j;
@@ -83,6 +72,10 @@ const char* content_type_of(const std::filesystem::path& p) {
   if (e == ".svg") return "image/svg+xml";
   if (e == ".png") return "image/png";
   if (e == ".ico") return "image/x-icon";
+  if (e == ".woff2") return "font/woff2";
+  if (e == ".map") return "application/json";
+  if (e == ".webmanifest") return "application/manifest+json";
+  if (e == ".txt") return "text/plain; charset=utf-8";
   return "application/octet-stream";
 }
 
@@ -119,12 +112,13 @@ struct rest_api::ctx {
   void send(http_response r) {
     api.record(req, route, r.status);
     r.headers.emplace_back("X-Request-Id", req.request_id);
+    api.add_cors(req.origin, r);
     respond(std::move(r));
   }
   void reply(int status, const json& body, std::vector<std::pair<std::string, std::string>> headers = {}) {
     http_response r;
     r.status = status;
-    r.body = body.dump();
+    r.body = body.dump(-1, ' ', false, json::error_handler_t::replace);
     r.headers = std::move(headers);
     send(std::move(r));
   }
@@ -135,17 +129,23 @@ http_response rest_api::problem_response(const Problem& p, const http_request& r
   http_response r;
   r.status = p.status();
   r.content_type = "application/problem+json";
-  r.body = api::problem_json(p, req.path, req.request_id).dump();
+  // Replace, never throw: a refusal found before the target was parsed may quote raw bytes.
+  r.body = api::problem_json(p, req.path, req.request_id).dump(-1, ' ', false, json::error_handler_t::replace);
   if (p.retry_after) r.headers.emplace_back("Retry-After", std::to_string(*p.retry_after));
   if (p.code == errc::unauthorized) r.headers.emplace_back("WWW-Authenticate", "Bearer realm=\"d4gr\"");
   return r;
 }
 
 void rest_api::record(const http_request& req, const std::string& route, int status) const {
-  s_.stats.count_request(route, req.method, status);
-  if (s_.config.access_log && s_.log.enabled(log_level::info))
+  // Only known methods become labels: a client's made-up verb must not add series.
+  static constexpr std::string_view known[] = {"GET", "HEAD", "POST", "PUT", "DELETE", "OPTIONS", "PATCH"};
+  const bool is_known = std::find(std::begin(known), std::end(known), req.method) != std::end(known);
+  const std::string method = is_known ? req.method : std::string("other");
+  s_.stats.count_request(route, method, status);
+  const bool probe = route == "/healthz" || route == "/readyz" || route == "/metrics";
+  if (s_.config.access_log && (!probe || s_.config.access_log_probes) && s_.log.enabled(log_level::info))
     s_.log.info("request", {{"request_id", req.request_id},
-                            {"method", req.method},
+                            {"method", method},
                             {"route", route},
                             {"status", status},
                             {"duration_ms", std::chrono::duration<double, std::milli>(
@@ -153,115 +153,203 @@ void rest_api::record(const http_request& req, const std::string& route, int sta
                                                 .count()}});
 }
 
-std::string rest_api::route_of(const std::string& method, const std::string& path) {
-  (void)method;
-  auto seg = segments(path);
-  if (seg.empty()) return "/";
-  if (seg.size() == 1 && (seg[0] == "healthz" || seg[0] == "readyz" || seg[0] == "metrics")) return "/" + seg[0];
-  if (seg[0] != "v1") return "static";
-  if (seg.size() >= 2 && seg[1] == "domains") return seg.size() == 2 ? "/v1/domains" : "/v1/domains/{name}";
-  if (seg.size() >= 2 && seg[1] == "tokens") return seg.size() == 2 ? "/v1/tokens" : "/v1/tokens/{id}";
-  if (seg.size() >= 2 && seg[1] == "sessions") {
-    if (seg.size() == 2) return "/v1/sessions";
-    if (seg.size() == 3) return "/v1/sessions/{id}";
-    if (seg.size() == 4) return "/v1/sessions/{id}/" + seg[3];
+// ---- the route table ----
+
+// One resource: its pattern ("{}" matches any one segment, passed to the
+// handler), its metric label, the methods it answers and its body limit.
+struct rest_api::route_def {
+  using handler = void (*)(rest_api&, const std::shared_ptr<ctx>&, const std::vector<std::string>&);
+  std::vector<std::string_view> pattern;
+  std::string label;
+  std::vector<std::pair<std::string_view, handler>> methods;
+  bool domain_body = false;  // PUT bodies up to max_domain_bytes
+  bool needs_ready = true;   // refused with 503 not_ready while restoring
+};
+
+const std::vector<rest_api::route_def>& rest_api::routes() {
+  using P = const std::vector<std::string>&;
+  using C = const std::shared_ptr<ctx>&;
+  static const std::vector<route_def> table{
+      {{"healthz"}, "/healthz", {{"GET", [](rest_api& a, C c, P) { a.health(*c); }}}, false, false},
+      {{"readyz"}, "/readyz", {{"GET", [](rest_api& a, C c, P) { a.ready(*c); }}}, false, false},
+      {{"metrics"}, "/metrics", {{"GET", [](rest_api& a, C c, P) { a.metrics_text(*c); }}}, false, false},
+      {{"v1", "domains"}, "/v1/domains", {{"GET", [](rest_api& a, C c, P) { a.list_domains(*c); }}}},
+      {{"v1", "domains", "{}"},
+       "/v1/domains/{name}",
+       {{"GET", [](rest_api& a, C c, P p) { a.get_domain(*c, p[0]); }},
+        {"PUT", [](rest_api& a, C c, P p) { a.put_domain(c, p[0]); }}},
+       true},
+      {{"v1", "tokens"},
+       "/v1/tokens",
+       {{"GET", [](rest_api& a, C c, P) { a.list_tokens(*c); }}, {"POST", [](rest_api& a, C c, P) { a.create_token(c); }}}},
+      {{"v1", "tokens", "{}"}, "/v1/tokens/{id}", {{"DELETE", [](rest_api& a, C c, P p) { a.revoke_token(*c, p[0]); }}}},
+      {{"v1", "sessions"},
+       "/v1/sessions",
+       {{"GET", [](rest_api& a, C c, P) { a.list_sessions(*c); }},
+        {"POST", [](rest_api& a, C c, P) { a.create_session(c); }}}},
+      {{"v1", "sessions", "{}"},
+       "/v1/sessions/{id}",
+       {{"GET", [](rest_api& a, C c, P p) { a.get_session(*c, p[0]); }},
+        {"DELETE", [](rest_api& a, C c, P p) { a.end_session(c, p[0]); }}}},
+      {{"v1", "sessions", "{}", "events"},
+       "/v1/sessions/{id}/events",
+       {{"POST", [](rest_api& a, C c, P p) { a.post_event(c, p[0]); }}}},
+      {{"v1", "sessions", "{}", "speech"},
+       "/v1/sessions/{id}/speech",
+       {{"POST", [](rest_api& a, C c, P p) { a.post_speech(c, p[0]); }}}},
+      {{"v1", "sessions", "{}", "belief"},
+       "/v1/sessions/{id}/belief",
+       {{"GET", [](rest_api& a, C c, P p) { a.get_belief(c, p[0], false); }}}},
+      {{"v1", "sessions", "{}", "next-instruction"},
+       "/v1/sessions/{id}/next-instruction",
+       {{"GET", [](rest_api& a, C c, P p) { a.get_belief(c, p[0], true); }}}},
+      {{"v1", "sessions", "{}", "history"},
+       "/v1/sessions/{id}/history",
+       {{"GET", [](rest_api& a, C c, P p) { a.get_history(*c, p[0]); }}}},
+      // Reached only without an Upgrade header (http_session hands upgrades to prepare_websocket).
+      {{"v1", "sessions", "{}", "ws"},
+       "/v1/sessions/{id}/ws",
+       {{"GET", [](rest_api& a, C c, P p) { a.ws_without_upgrade(*c, p[0]); }}}},
+  };
+  return table;
+}
+
+const rest_api::route_def* rest_api::match(const std::vector<std::string>& segments, std::vector<std::string>& params) {
+  for (const auto& r : routes()) {
+    if (r.pattern.size() != segments.size()) continue;
+    params.clear();
+    bool ok = true;
+    for (std::size_t i = 0; i < segments.size() && ok; ++i) {
+      if (r.pattern[i] == "{}") params.push_back(segments[i]);
+      else ok = r.pattern[i] == segments[i];
+    }
+    if (ok) return &r;
   }
+  return nullptr;
+}
+
+std::string rest_api::route_of(const std::vector<std::string>& segments) {
+  std::vector<std::string> params;
+  if (const auto* r = match(segments, params)) return r->label;
+  if (segments.empty() || segments[0] != "v1") return "static";
   return "unmatched";
+}
+
+std::size_t rest_api::body_limit(std::string_view method, const std::vector<std::string>& segments) const {
+  std::vector<std::string> params;
+  const auto* r = match(segments, params);
+  const auto& l = s_.config.limits;
+  return r && r->domain_body && method == "PUT" ? l.max_domain_bytes : l.max_body_bytes;
+}
+
+bool rest_api::origin_allowed(const std::string& origin) const {
+  if (origin.empty() || s_.config.cors_origin.empty()) return false;
+  std::string_view list = s_.config.cors_origin;
+  while (!list.empty()) {
+    const auto comma = list.find(',');
+    std::string_view one = list.substr(0, comma);
+    while (!one.empty() && one.front() == ' ') one.remove_prefix(1);
+    while (!one.empty() && one.back() == ' ') one.remove_suffix(1);
+    if (one == "*" || one == origin) return true;
+    if (comma == std::string_view::npos) break;
+    list.remove_prefix(comma + 1);
+  }
+  return false;
+}
+
+void rest_api::add_cors(const std::string& origin, http_response& r) const {
+  if (!origin_allowed(origin)) return;
+  r.headers.emplace_back("Access-Control-Allow-Origin", origin);
+  r.headers.emplace_back("Vary", "Origin");
+  r.headers.emplace_back("Access-Control-Expose-Headers", "Location, Retry-After, X-Request-Id, ETag");
 }
 
 void rest_api::handle(http_request req, respond_fn respond) {
   auto c = std::make_shared<ctx>(ctx{*this, std::move(req), std::move(respond), {}});
-  c->route = route_of(c->req.method, c->req.path);
+  c->route = route_of(c->req.segments);
   try {
     route(c);
   } catch (const std::exception& ex) {
-    s_.log.error("request failed", {{"request_id", c->req.request_id}, {"error", ex.what()}});
+    s_.log.error("request failed", {{"request_id", c->req.request_id}, {"route", c->route}, {"error", ex.what()}});
     c->fail({errc::internal, "internal error"});
   }
 }
 
 void rest_api::route(std::shared_ptr<ctx> c) {
-  const auto seg = segments(c->req.path);
-  const std::string& m = c->req.method;
-  auto allow = [&](std::initializer_list<const char*> methods) {
-    for (auto x : methods)
-      if (m == x) return true;
-    std::string list;
-    for (auto x : methods) list += (list.empty() ? "" : ", ") + std::string(x);
-    http_response r = problem_response({errc::method_not_allowed, m + " is not allowed here (allowed: " + list + ")"}, c->req);
-    r.headers.emplace_back("Allow", list);
-    c->send(std::move(r));
-    return false;
-  };
-  if (seg.size() == 1 && seg[0] == "healthz") return allow({"GET"}) ? health(*c) : void();
-  if (seg.size() == 1 && seg[0] == "readyz") return allow({"GET"}) ? ready(*c) : void();
-  if (seg.size() == 1 && seg[0] == "metrics") return allow({"GET"}) ? metrics_text(*c) : void();
-  if (seg.empty() || seg[0] != "v1") {
-    if (m == "GET") return static_file(*c);
+  // HEAD is GET without a body (http_session drops it); OPTIONS lists what is allowed.
+  const std::string m = c->req.method == "HEAD" ? "GET" : c->req.method;
+  std::vector<std::string> params;
+  const route_def* r = match(c->req.segments, params);
+  if (!r) {
+    if (c->route == "static" && m == "GET") return static_file(*c);
+    if (c->route == "static" && m == "OPTIONS") {
+      http_response res;
+      res.status = 204;
+      res.headers.emplace_back("Allow", "GET, HEAD, OPTIONS");
+      return c->send(std::move(res));
+    }
     return c->fail({errc::not_found, "no resource at " + c->req.path});
   }
-  if (!s_.ready.load()) return c->fail({errc::not_ready, "the server is still restoring sessions"});
-  if (seg.size() >= 2 && seg[1] == "domains") {
-    if (seg.size() == 2) return allow({"GET"}) ? list_domains(*c) : void();
-    if (seg.size() == 3) {
-      if (!allow({"GET", "PUT"})) return;
-      return m == "GET" ? get_domain(*c, seg[2]) : put_domain(c, seg[2]);
-    }
+  std::string allowed;
+  for (const auto& [name, h] : r->methods) {
+    allowed += (allowed.empty() ? "" : ", ") + std::string(name);
+    if (name == "GET") allowed += ", HEAD";
   }
-  if (seg.size() >= 2 && seg[1] == "tokens") {
-    if (seg.size() == 2) {
-      if (!allow({"GET", "POST"})) return;
-      return m == "GET" ? list_tokens(*c) : create_token(c);
+  allowed += ", OPTIONS";
+  if (m == "OPTIONS") {
+    // A preflight (or a plain OPTIONS): what this resource answers.
+    http_response res;
+    res.status = 204;
+    res.headers.emplace_back("Allow", allowed);
+    if (origin_allowed(c->req.origin)) {
+      res.headers.emplace_back("Access-Control-Allow-Methods", allowed);
+      res.headers.emplace_back("Access-Control-Allow-Headers", "Authorization, Content-Type, X-Request-Id");
+      res.headers.emplace_back("Access-Control-Max-Age", "600");
     }
-    if (seg.size() == 3) return allow({"DELETE"}) ? revoke_token(*c, seg[2]) : void();
+    return c->send(std::move(res));
   }
-  if (seg.size() >= 2 && seg[1] == "sessions") {
-    if (seg.size() == 2) {
-      if (!allow({"GET", "POST"})) return;
-      return m == "GET" ? list_sessions(*c) : create_session(c);
-    }
-    const std::string& id = seg[2];
-    if (seg.size() == 3) {
-      if (!allow({"GET", "DELETE"})) return;
-      return m == "GET" ? get_session(*c, id) : end_session(c, id);
-    }
-    if (seg.size() == 4) {
-      const std::string& what = seg[3];
-      if (what == "events") return allow({"POST"}) ? post_event(c, id) : void();
-      if (what == "speech") return allow({"POST"}) ? post_speech(c, id) : void();
-      if (what == "belief") return allow({"GET"}) ? get_belief(c, id, false) : void();
-      if (what == "next-instruction") return allow({"GET"}) ? get_belief(c, id, true) : void();
-      if (what == "history") return allow({"GET"}) ? get_history(*c, id) : void();
-      if (what == "ws") {
-        // Reached only without an Upgrade header.
-        if (!allow({"GET"})) return;
-        auto who = authenticate(*c);
-        if (!who) return;
-        if (!visible_session(*c, *who, id)) return;
-        http_response r = problem_response(
-            {errc::invalid_parameter, "this endpoint is a WebSocket: send a GET with Upgrade: websocket"}, c->req);
-        r.status = 426;
-        // RFC 9457: the body's status must be the response's.
-        if (auto body = json::parse(r.body, nullptr, false); body.is_object()) {
-          body["status"] = r.status;
-          r.body = body.dump();
-        }
-        r.headers.emplace_back("Upgrade", "websocket");
-        return c->send(std::move(r));
-      }
-    }
+  for (const auto& [name, h] : r->methods) {
+    if (name != m) continue;
+    if (r->needs_ready && !s_.ready.load()) return c->fail({errc::not_ready, "the server is still restoring sessions"});
+    return h(*this, c, params);
   }
-  c->fail({errc::not_found, "no resource at " + c->req.path});
+  http_response res = problem_response({errc::method_not_allowed, c->req.method + " is not allowed here (allowed: " + allowed + ")"}, c->req);
+  res.headers.emplace_back("Allow", allowed);
+  c->send(std::move(res));
 }
 
-std::optional<principal> rest_api::authenticate(ctx& c, bool allow_query_token) {
-  std::string secret = bearer_of(c.req.authorization);
-  if (secret.empty() && allow_query_token) {
-    std::vector<std::string> offered;
-    secret = bearer_of_protocols(c.req.websocket_protocols, offered);
-    if (secret.empty())
-      if (auto it = c.req.query.find("access_token"); it != c.req.query.end()) secret = it->second;
+void rest_api::ws_without_upgrade(ctx& c, const std::string& id) {
+  auto who = authenticate(c);
+  if (!who) return;
+  if (!visible_session(c, *who, id)) return;
+  http_response r = problem_response(
+      {errc::invalid_parameter, "this endpoint is a WebSocket: send a GET with Upgrade: websocket"}, c.req);
+  r.status = 426;
+  // RFC 9457: the body's status must be the response's.
+  if (auto body = json::parse(r.body, nullptr, false); body.is_object()) {
+    body["status"] = r.status;
+    r.body = body.dump();
   }
+  r.headers.emplace_back("Upgrade", "websocket");
+  c.send(std::move(r));
+}
+
+namespace {
+// The secret a WebSocket upgrade presents: header, subprotocol or query.
+std::string presented_secret(const http_request& req) {
+  std::string secret = bearer_of(req.authorization);
+  if (secret.empty()) {
+    std::vector<std::string> offered;
+    secret = bearer_of_protocols(req.websocket_protocols, offered);
+    if (secret.empty())
+      if (auto it = req.query.find("access_token"); it != req.query.end()) secret = it->second;
+  }
+  return secret;
+}
+}  // namespace
+
+std::optional<principal> rest_api::authenticate(ctx& c, bool allow_query_token) {
+  std::string secret = allow_query_token ? presented_secret(c.req) : bearer_of(c.req.authorization);
   if (secret.empty()) {
     c.fail({errc::unauthorized, allow_query_token
                                     ? "a bearer token is required (Authorization header, Sec-WebSocket-Protocol "
@@ -598,20 +686,35 @@ void rest_api::revoke_token(ctx& c, const std::string& id) {
 
 void rest_api::static_file(ctx& c) {
   namespace fs = std::filesystem;
-  if (s_.config.web.empty()) return c.fail({errc::not_found, "no resource at " + c.req.path});
-  std::string rel = c.req.path == "/" ? "index.html" : c.req.path.substr(1);
-  if (rel.find("..") != std::string::npos) return c.fail({errc::not_found, "no resource at " + c.req.path});
-  fs::path p = fs::path(s_.config.web) / rel;
+  if (s_.web_root.empty()) return c.fail({errc::not_found, "no resource at " + c.req.path});
+  const auto file = resolve_static(s_.web_root, c.req.segments);
+  if (!file) return c.fail({errc::not_found, "no resource at " + c.req.path});
   std::error_code ec;
-  if (fs::is_directory(p, ec)) p /= "index.html";
-  if (!fs::is_regular_file(p, ec) || fs::file_size(p, ec) > 16 * 1024 * 1024)
-    return c.fail({errc::not_found, "no resource at " + c.req.path});
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream body;
-  body << in.rdbuf();
+  const auto size = fs::file_size(*file, ec);
+  const auto mtime = fs::last_write_time(*file, ec);
+  if (ec) return c.fail({errc::not_found, "no resource at " + c.req.path});
+  // A validator from size and modification time: cheap, and changes whenever the file does.
+  const auto mtime_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(mtime.time_since_epoch()).count();
+  char etag[64];
+  std::snprintf(etag, sizeof etag, "\"%llx-%llx\"", static_cast<unsigned long long>(size),
+                static_cast<unsigned long long>(mtime_ns));
+  const auto sys = std::chrono::file_clock::to_sys(mtime);
+  const std::time_t t = std::chrono::system_clock::to_time_t(std::chrono::time_point_cast<std::chrono::system_clock::duration>(sys));
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char date[64];
+  std::strftime(date, sizeof date, "%a, %d %b %Y %H:%M:%S GMT", &tm);
   http_response r;
-  r.content_type = content_type_of(p);
-  r.body = body.str();
+  r.content_type = content_type_of(*file);
+  r.cache_control = "no-cache";  // revalidate with the ETag: a deploy shows at once
+  r.headers.emplace_back("ETag", etag);
+  r.headers.emplace_back("Last-Modified", date);
+  if (!c.req.if_none_match.empty() && (c.req.if_none_match == etag || c.req.if_none_match == "*")) {
+    r.status = 304;
+    r.content_type.clear();
+    return c.send(std::move(r));
+  }
+  r.file = file->string();
   c.send(std::move(r));
 }
 
@@ -619,7 +722,7 @@ void rest_api::static_file(ctx& c) {
 
 std::optional<ws_plan> rest_api::prepare_websocket(const http_request& req, const respond_fn& respond) {
   ctx c{*this, req, respond, "/v1/sessions/{id}/ws"};
-  auto seg = segments(req.path);
+  const auto& seg = req.segments;
   if (!(seg.size() == 4 && seg[0] == "v1" && seg[1] == "sessions" && seg[3] == "ws")) {
     c.fail({errc::not_found, "WebSocket upgrades are served at /v1/sessions/{id}/ws"});
     return std::nullopt;
@@ -659,6 +762,7 @@ std::optional<ws_plan> rest_api::prepare_websocket(const http_request& req, cons
   if (std::find(offered.begin(), offered.end(), "d4gr.v1") != offered.end()) plan.subprotocol = "d4gr.v1";
   else if (!bearer.empty()) plan.subprotocol = "bearer." + bearer;  // a browser needs one of its offers back
   plan.token_id = who->token_id;
+  plan.token_secret = presented_secret(req);
   plan.request_id = req.request_id;
   return plan;
 }

@@ -10,6 +10,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <filesystem>
 #include <functional>
 #include <map>
 #include <memory>
@@ -31,14 +32,19 @@
 
 namespace d4gr::server {
 
+// A request as the router sees it: the target already split and decoded by
+// parse_target (request_target.hpp), so every string here is valid UTF-8.
 struct http_request {
-  std::string method;  // "GET"
-  std::string target;  // path and query as sent (never logged: it may hold access_token)
-  std::string path;    // decoded path, no query
-  std::map<std::string, std::string> query;
+  std::string method;  // "GET" (HEAD is answered as GET without a body)
+  std::string path;    // the raw path as sent, no query (printable ASCII)
+  std::vector<std::string> segments;  // decoded segments (routing never sees a decoded '/')
+  std::map<std::string, std::string> query;  // never logged: it may hold access_token
   std::string body;
   std::string authorization;
   std::string websocket_protocols;  // Sec-WebSocket-Protocol
+  std::string origin;               // Origin (CORS)
+  std::string cors_method;          // Access-Control-Request-Method (preflight)
+  std::string if_none_match;
   std::string request_id;
   std::string remote;
   std::chrono::steady_clock::time_point received = std::chrono::steady_clock::now();
@@ -48,6 +54,8 @@ struct http_response {
   int status = 200;
   std::string content_type = "application/json";
   std::string body;
+  std::string file;  // when set, the body is this file, streamed (static assets)
+  std::string cache_control = "no-store";
   std::vector<std::pair<std::string, std::string>> headers;
 };
 
@@ -60,6 +68,7 @@ struct ws_plan {
   std::optional<std::int64_t> after;
   std::string subprotocol;  // echoed in the handshake response ("" = none)
   std::string token_id;
+  std::string token_secret;  // re-checked while the connection lives (revocation); never logged
   std::string request_id;
 };
 
@@ -74,6 +83,7 @@ struct api_services {
   logger& log;
   net::thread_pool& workers;
   session_context& session_ctx;
+  std::filesystem::path web_root;  // canonical --web directory; empty = no static files
   std::atomic<bool> ready{false};
 };
 
@@ -88,18 +98,27 @@ class rest_api {
   // HTTP refusal.
   std::optional<ws_plan> prepare_websocket(const http_request& req, const respond_fn& respond);
 
-  // For refusals found outside the router (413, 431 from the parser).
+  // For refusals found outside the router (400, 413, 431 from the parser).
   http_response problem_response(const api::Problem& p, const http_request& req) const;
   // Counts and logs a finished request under its route template.
   void record(const http_request& req, const std::string& route, int status) const;
-  // The route template of a path ("/v1/sessions/{id}/events").
-  static std::string route_of(const std::string& method, const std::string& path);
+  // The metric label of a request: its route template ("/v1/sessions/{id}/events"),
+  // "static" or "unmatched". Never a client string.
+  static std::string route_of(const std::vector<std::string>& segments);
+  // The largest body the route of `segments` accepts for `method`.
+  std::size_t body_limit(std::string_view method, const std::vector<std::string>& segments) const;
+  // CORS headers for a response to a request from `origin` ("" = none).
+  void add_cors(const std::string& origin, http_response& r) const;
 
   api_services& services() { return s_; }
 
  private:
   struct ctx;
+  struct route_def;
+  static const std::vector<route_def>& routes();
+  static const route_def* match(const std::vector<std::string>& segments, std::vector<std::string>& params);
   void route(std::shared_ptr<ctx> c);
+  bool origin_allowed(const std::string& origin) const;
   std::optional<principal> authenticate(ctx& c, bool allow_query_token = false);
   std::optional<storage::SessionRecord> visible_session(ctx& c, const principal& who, const std::string& id);
 
@@ -125,6 +144,7 @@ class rest_api {
   void list_tokens(ctx& c);
   void revoke_token(ctx& c, const std::string& id);
   void static_file(ctx& c);
+  void ws_without_upgrade(ctx& c, const std::string& id);
 
   api_services& s_;
 };

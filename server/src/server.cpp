@@ -1,5 +1,7 @@
 #include "server.hpp"
 
+#include <sys/resource.h>
+
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
@@ -41,9 +43,44 @@ void wait_until(net::io_context& ioc, std::function<bool()> done, std::chrono::s
   });
 }
 
+// Raises the soft descriptor limit to the hard one; the soft limit now.
+rlim_t raise_descriptor_limit(logger& log) {
+  rlimit rl{};
+  if (getrlimit(RLIMIT_NOFILE, &rl) != 0) return 1024;
+  const rlim_t want = rl.rlim_max == RLIM_INFINITY ? std::max<rlim_t>(rl.rlim_cur, 1u << 20) : rl.rlim_max;
+  if (want > rl.rlim_cur) {
+    rlimit raised = rl;
+    raised.rlim_cur = want;
+    if (setrlimit(RLIMIT_NOFILE, &raised) == 0) rl = raised;
+    else log.warn("cannot raise the descriptor limit", {{"soft", rl.rlim_cur}, {"hard", rl.rlim_max}});
+  }
+  return rl.rlim_cur;
+}
+
 }  // namespace
 
-int run_server(const Config& cfg, logger& log) {
+int run_server(const Config& config, logger& log) {
+  Config cfg = config;
+  // Descriptors: as many as allowed, and a connection bound that acts before
+  // accept() fails: a reserve for the store's connections, the log, the
+  // refusals over the bound and the threads' own needs.
+  const rlim_t fd_limit = raise_descriptor_limit(log);
+  const std::size_t reserve = 64 + 64 /* refusal margin */ + static_cast<std::size_t>(cfg.threads + cfg.workers) * 2;
+  const std::size_t auto_bound = fd_limit > reserve + 16 ? static_cast<std::size_t>(fd_limit) - reserve : 16;
+  if (cfg.limits.max_connections == 0) cfg.limits.max_connections = auto_bound;
+  else if (cfg.limits.max_connections > auto_bound)
+    log.warn("--max-connections is above what the descriptor limit allows; accept may fail first",
+             {{"max_connections", cfg.limits.max_connections}, {"descriptor_limit", fd_limit}});
+  std::filesystem::path web_root;
+  if (!cfg.web.empty()) {
+    std::error_code wec;
+    web_root = std::filesystem::canonical(cfg.web, wec);
+    if (wec || !std::filesystem::is_directory(web_root, wec)) {
+      log.error("the --web directory does not exist", {{"web", cfg.web}});
+      return 1;
+    }
+  }
+
   // The store.
   storage::StoreOptions so;
   so.queue_capacity = cfg.store_queue;
@@ -102,7 +139,7 @@ int run_server(const Config& cfg, logger& log) {
     log.info("sessions restored", {{"sessions", restored},
                                    {"ms", std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count()}});
 
-    api_services svc{cfg, domains, auth, sessions, store, stats, log, workers, sctx};
+    api_services svc{cfg, domains, auth, sessions, store, stats, log, workers, sctx, web_root};
     svc.ready = true;
     rest_api api(svc);
     auto state = std::make_shared<shared_state>(api, cfg, stats, log);
@@ -118,7 +155,9 @@ int run_server(const Config& cfg, logger& log) {
                            {"port", lst->port()},
                            {"url", "http://" + cfg.bind + ":" + std::to_string(lst->port())},
                            {"threads", cfg.threads},
-                           {"workers", cfg.workers}});
+                           {"workers", cfg.workers},
+                           {"max_connections", cfg.limits.max_connections},
+                           {"descriptor_limit", fd_limit}});
     lst->run();
 
     // Graceful shutdown on the first signal; at once on the second.
@@ -138,10 +177,14 @@ int run_server(const Config& cfg, logger& log) {
       sctx.accepting = false;
       state->stopping = true;
       lst->stop();
-      // Finish the steps in flight, then close the sockets.
-      wait_until(ioc, [&] { return sctx.in_flight.load() == 0; }, deadline, [&, deadline](bool finished) {
+      // Finish the steps in flight, then close the sockets. The last part of
+      // the deadline is kept for the close handshakes, so every client gets its
+      // 1001 even when steps were still queued.
+      const auto close_grace = std::min<std::chrono::steady_clock::duration>(
+          std::chrono::seconds(2), std::chrono::seconds(cfg.shutdown_timeout_s) / 2);
+      wait_until(ioc, [&] { return sctx.in_flight.load() == 0; }, deadline - close_grace, [&, deadline](bool finished) {
         if (!finished) log.warn("shutdown: steps still in flight at the deadline", {{"in_flight", sctx.in_flight.load()}});
-        for (auto& ws : state->websockets()) ws->finish(1001, "server shutting down");
+        for (auto& ws : state->websockets()) ws->finish(1001, "server shutting down", /*urgent=*/true);
         wait_until(ioc, [&] { return state->websocket_count() == 0 && state->active_requests.load() == 0; }, deadline,
                    [&](bool closed) {
                      if (!closed) log.warn("shutdown: connections still open at the deadline",

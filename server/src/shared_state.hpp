@@ -30,6 +30,8 @@ class shared_state {
   std::atomic<bool> stopping{false};              // no new requests; close after the current one
   std::atomic<std::int64_t> active_requests{0};   // read and not yet written back
   std::atomic<std::int64_t> connections{0};
+  // Connections over the bound that are still answered 503 (beyond: closed at once).
+  const std::size_t refusal_margin = 64;
 
   // The open WebSocket connections (as watchers: shutdown only closes them).
   void join(const watcher* ws, std::weak_ptr<watcher> p);

@@ -16,6 +16,7 @@ websocket_session::websocket_session(tcp::socket&& socket, std::shared_ptr<share
       plan_(std::move(plan)),
       idle_timer_(ws_.get_executor()),
       kill_timer_(ws_.get_executor()),
+      auth_timer_(ws_.get_executor()),
       last_activity_(std::chrono::steady_clock::now()) {
   state_->connections++;
 }
@@ -62,11 +63,79 @@ void websocket_session::on_accept(error_code ec) {
                                       {"session_id", plan_.session->id()},
                                       {"token_id", plan_.token_id},
                                       {"read_only", plan_.read_only}});
-  attached_ = true;
-  plan_.session->attach(shared_from_this(), plan_.after);
+  if (plan_.after) {
+    backlog_from_ = *plan_.after;
+    fetch_backlog();
+  } else {
+    attached_ = true;
+    plan_.session->attach(shared_from_this(), std::nullopt);
+  }
   if (state_->stopping.load()) begin_close(1001, "server shutting down");
   arm_idle_timer();
+  arm_auth_timer();
   do_read();
+}
+
+void websocket_session::fetch_backlog() {
+  if (fetching_ || !backlog_from_ || closing_ || close_after_queue_) return;
+  const auto& l = state_->config.limits;
+  const std::int64_t page = std::max<std::int64_t>(
+      1, std::min<std::int64_t>(l.max_page, static_cast<std::int64_t>(l.ws_queue_messages / 2)));
+  fetching_ = true;
+  // The read runs on the worker pool, never on this connection's strand.
+  auto& svc = state_->api.services();
+  net::post(svc.workers, [self = shared_from_this(), &svc, from = *backlog_from_, page]() {
+    std::vector<storage::EventRecord> rows;
+    bool failed = false;
+    try {
+      rows = svc.store.history(self->plan_.session->id(), from, page);
+    } catch (const std::exception& ex) {
+      failed = true;
+      svc.log.error("resume: history read failed", {{"session_id", self->plan_.session->id()}, {"error", ex.what()}});
+    }
+    net::post(self->ws_.get_executor(), [self, rows = std::move(rows), failed, page]() {
+      self->fetching_ = false;
+      if (failed) return self->begin_close(1011, "the history could not be read; reconnect with after=" +
+                                                     std::to_string(*self->backlog_from_));
+      for (const auto& e : rows) {
+        self->send_now(std::make_shared<const std::string>(api::frame_text(e.kind, e.seq, e.time_ms, e.payload)));
+        self->last_seq_ = e.seq;
+        self->backlog_from_ = e.seq;
+      }
+      if (static_cast<std::int64_t>(rows.size()) < page) {
+        // The end of what is durable: join the live stream from here (the
+        // session sends what was appended since, then every new frame).
+        const auto from = *self->backlog_from_;
+        self->backlog_from_.reset();
+        if (self->closing_ || self->close_after_queue_) return;
+        self->attached_ = true;
+        self->plan_.session->attach(self, from);
+        return;
+      }
+      if (self->queue_.size() < self->state_->config.limits.ws_queue_messages / 2) self->fetch_backlog();
+    });
+  });
+}
+
+void websocket_session::arm_auth_timer() {
+  const auto period = std::chrono::milliseconds(std::max(200, state_->config.token_cache_ms));
+  auth_timer_.expires_after(period);
+  auth_timer_.async_wait(beast::bind_front_handler(&websocket_session::on_auth_timer, shared_from_this()));
+}
+
+void websocket_session::on_auth_timer(error_code ec) {
+  if (ec || closing_ || close_after_queue_) return;
+  bool valid = true;
+  try {
+    valid = state_->api.services().auth.authenticate(plan_.token_secret).has_value();
+  } catch (const std::exception& ex) {
+    state_->log.warn("websocket token re-check failed", {{"error", ex.what()}});  // keep it; check again
+  }
+  if (!valid) {
+    state_->log.info("websocket closed: token revoked", {{"session_id", plan_.session->id()}, {"token_id", plan_.token_id}});
+    return begin_close(4401, "the token was revoked", /*urgent=*/true);
+  }
+  arm_auth_timer();
 }
 
 void websocket_session::do_read() {
@@ -84,6 +153,7 @@ void websocket_session::on_read(error_code ec, std::size_t) {
     state_->leave(this);
     idle_timer_.cancel();
     kill_timer_.cancel();
+    auth_timer_.cancel();
     if (ec == websocket::error::message_too_big)
       state_->log.info("websocket message too big: closed with 1009",
                        {{"session_id", plan_.session->id()}, {"limit", state_->config.limits.ws_max_message_bytes}});
@@ -100,12 +170,21 @@ void websocket_session::on_read(error_code ec, std::size_t) {
   }
   std::string text = beast::buffers_to_string(buffer_.data());
   buffer_.consume(buffer_.size());
-  if (!closing_ && !close_after_queue_) handle_text(text);
+  if (!closing_ && !close_after_queue_) {
+    try {
+      handle_text(text);
+    } catch (const std::exception& ex) {
+      // The parsers are total; this is the last guard of the transport.
+      state_->log.error("websocket frame failed", {{"session_id", plan_.session->id()}, {"error", ex.what()}});
+      send_error({api::errc::internal, "the frame could not be handled"}, nullptr);
+    }
+  }
   do_read();
 }
 
 void websocket_session::send_error(const api::Problem& p, const json* id) {
-  send_now(std::make_shared<const std::string>(api::ws_error_json(p, id, last_seq_).dump()));
+  send_now(std::make_shared<const std::string>(
+      api::ws_error_json(p, id, last_seq_).dump(-1, ' ', false, json::error_handler_t::replace)));
 }
 
 void websocket_session::handle_text(const std::string& text) {
@@ -127,6 +206,7 @@ void websocket_session::handle_text(const std::string& text) {
     if (!id.is_null()) pong["id"] = id;
     return send_now(std::make_shared<const std::string>(pong.dump()));
   }
+  if (!plan_.session) return;
   if (plan_.read_only)
     return send_error({api::errc::forbidden, "this connection is read-only (a caregiver token watches, it does not send)"},
                       &id);
@@ -135,7 +215,9 @@ void websocket_session::handle_text(const std::string& text) {
   auto on_reply = [self, id](step_reply r) {
     // Success needs no reply here: the ack reaches this connection with the stream.
     if (r.problem)
-      self->deliver(std::make_shared<const std::string>(api::ws_error_json(*r.problem, &id, r.last_seq).dump()), -1);
+      self->deliver(std::make_shared<const std::string>(
+                        api::ws_error_json(*r.problem, &id, r.last_seq).dump(-1, ' ', false, json::error_handler_t::replace)),
+                    -1);
   };
   if (env->type == "sensor") {
     auto ev = api::parse_sensor_event(*doc, plan_.session->domain(), extra);
@@ -155,9 +237,9 @@ void websocket_session::deliver(std::shared_ptr<const std::string> frame, std::i
   });
 }
 
-void websocket_session::finish(std::uint16_t code, std::string reason) {
-  net::post(ws_.get_executor(), [self = shared_from_this(), code, reason = std::move(reason)]() mutable {
-    self->begin_close(code, std::move(reason));
+void websocket_session::finish(std::uint16_t code, std::string reason, bool urgent) {
+  net::post(ws_.get_executor(), [self = shared_from_this(), code, reason = std::move(reason), urgent]() mutable {
+    self->begin_close(code, std::move(reason), urgent);
   });
 }
 
@@ -196,11 +278,20 @@ void websocket_session::on_write(error_code ec, std::size_t) {
   state_->stats.ws_messages_out++;
   queued_bytes_ -= queue_.front()->size();
   queue_.pop_front();
+  if (backlog_from_ && queue_.size() < state_->config.limits.ws_queue_messages / 2) fetch_backlog();
   if (!queue_.empty()) return do_write();
   if (close_after_queue_ && !closing_) do_close();
 }
 
-void websocket_session::begin_close(std::uint16_t code, std::string reason) {
+void websocket_session::begin_close(std::uint16_t code, std::string reason, bool urgent) {
+  if (urgent) {
+    // Keep only the frame being written: the close frame goes out right after it.
+    while (queue_.size() > (writing_ ? 1u : 0u)) {
+      queued_bytes_ -= queue_.back()->size();
+      queue_.pop_back();
+    }
+    backlog_from_.reset();
+  }
   if (closing_ || close_after_queue_) return;
   close_after_queue_ = std::make_pair(code, std::move(reason));
   if (!accepted_) return;

@@ -6,7 +6,16 @@
 // reader"), and if even the close cannot be written it is cut after a grace
 // period. Idle connections get a ping at half the idle timeout and are closed
 // with 1001 at the timeout. Close codes: 1000 session ended, 1001 idle or
-// shutdown, 1003 binary frame, 1008 slow reader, 1009 message too big.
+// shutdown, 1003 binary frame, 1008 slow reader, 1009 message too big,
+// 4401 token revoked (the token is re-checked every --token-cache-ms).
+//
+// Resume (`after`): the backlog is paged from the store as the client reads
+// (a page when the queue is under half full), so a backlog of any length
+// streams in order; only once the pages reach the end does the connection
+// join the session's live stream.
+//
+// Every text frame is handled inside one exception boundary: whatever a
+// frame holds, the answer is an error frame and the connection stays.
 #pragma once
 
 #include <chrono>
@@ -31,7 +40,7 @@ class websocket_session : public watcher, public std::enable_shared_from_this<we
 
   // watcher
   void deliver(std::shared_ptr<const std::string> frame, std::int64_t seq) override;
-  void finish(std::uint16_t code, std::string reason) override;
+  void finish(std::uint16_t code, std::string reason, bool urgent) override;
 
  private:
   void on_accept(error_code ec);
@@ -41,12 +50,15 @@ class websocket_session : public watcher, public std::enable_shared_from_this<we
   void send_now(std::shared_ptr<const std::string> frame);  // on the strand
   void do_write();
   void on_write(error_code ec, std::size_t);
-  void begin_close(std::uint16_t code, std::string reason);  // on the strand
+  void begin_close(std::uint16_t code, std::string reason, bool urgent = false);  // on the strand
   void do_close();
   void arm_idle_timer();
   void on_idle_timer(error_code ec);
   void fail(error_code ec, const char* what);
   void send_error(const api::Problem& p, const nlohmann::json* id);
+  void fetch_backlog();                  // on the strand: the next page of the resume backlog
+  void arm_auth_timer();
+  void on_auth_timer(error_code ec);
 
   websocket::stream<beast::tcp_stream> ws_;
   std::shared_ptr<shared_state> state_;
@@ -61,6 +73,9 @@ class websocket_session : public watcher, public std::enable_shared_from_this<we
   std::int64_t last_seq_ = 0;  // seq of the last frame queued (for pong)
   net::steady_timer idle_timer_;
   net::steady_timer kill_timer_;
+  net::steady_timer auth_timer_;
+  std::optional<std::int64_t> backlog_from_;  // resuming: the seq the next page starts after
+  bool fetching_ = false;
   std::chrono::steady_clock::time_point last_activity_;
   bool ping_outstanding_ = false;
   bool attached_ = false;

@@ -443,7 +443,8 @@ TEST_F(ServerTest, EveryErrorClassIsAProblemAndWritesNothing) {
   EXPECT_EQ(c.post("/v1/sessions", {{"domain", "tiny"}, {"policy", "htn"}}, alice).status, 201);
   EXPECT_EQ(c.request("PUT", "/v1/domains/tiny", tiny.dump(), admin).status, 200);
   check(c.request("PUT", "/v1/domains/other", tiny.dump(), admin), 422, "invalid_domain", "/name");
-  check(c.request("PUT", "/v1/domains/..%2Fescape", tiny.dump(), admin), 404, "not_found");
+  // %2F stays inside its segment: the name "../escape" is refused, never a path.
+  check(c.request("PUT", "/v1/domains/..%2Fescape", tiny.dump(), admin), 400, "invalid_parameter");
   check(c.request("PUT", "/v1/domains/Bad-Name", tiny.dump(), admin), 400, "invalid_parameter");
   // Speech with no open question: recorded and ignored.
   auto s = c.post("/v1/sessions/" + id + "/speech", {{"text", "yes"}}, alice);

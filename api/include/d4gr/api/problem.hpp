@@ -58,6 +58,11 @@ enum class errc {
   storage_busy,        // the durable log refused the write (queue full): retry
   shutting_down,
   not_ready,           // restoring sessions after a start
+  // Added with the hardening (issue 8).
+  malformed_request,   // 400: the HTTP request itself cannot be parsed (request line, framing, target)
+  storage_unavailable, // 503: the store cannot write now (disk full, read-only, I/O error): retry later
+  too_many_connections,// 503: the server holds its connection bound (Retry-After)
+  precondition_failed, // 412: reserved for conditional writes
 };
 
 // Stable code name ("unknown_sensor"), title, and HTTP status.
