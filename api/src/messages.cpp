@@ -111,9 +111,15 @@ Result<json> parse_document(std::string_view text, const JsonLimits& limits) {
   try {
     j = json::parse(text.begin(), text.end());
   } catch (const json::parse_error& e) {
+    // The parser's message quotes the bytes it read last; they may be invalid
+    // UTF-8, so only the position and the kind of error are kept.
     std::string what = e.what();
     if (auto pos = what.find("] "); pos != std::string::npos) what = what.substr(pos + 2);
-    return Problem{errc::malformed_json, what};
+    if (auto pos = what.find("; last read:"); pos != std::string::npos) what = what.substr(0, pos);
+    return Problem{errc::malformed_json, what + " (at byte " + std::to_string(e.byte) + ")"};
+  } catch (const json::exception&) {
+    // out_of_range: a number such as 1e400 that no double holds.
+    return Problem{errc::malformed_json, "a number in the document is out of range"};
   }
   if (auto p = check_strings(j, "", limits.max_string)) return *p;
   return j;

@@ -72,7 +72,9 @@ void http_session::do_read() {
   const auto& l = state_->config.limits;
   parser_.emplace();
   parser_->header_limit(static_cast<std::uint32_t>(l.max_header_bytes));
-  parser_->body_limit(std::max(l.max_body_bytes, l.max_domain_bytes));
+  // No body limit while the header is read (Beast would refuse a large
+  // Content-Length before we know the route); on_header sets the route's.
+  parser_->body_limit(boost::none);
   stream_.expires_after(std::chrono::seconds(l.http_timeout_s));
   // Read the header first: the body limit depends on the route.
   http::async_read_header(stream_, buffer_, *parser_, beast::bind_front_handler(&http_session::on_header, shared_from_this()));
@@ -84,6 +86,8 @@ void http_session::on_header(error_code ec, std::size_t) {
     return refuse({api::errc::headers_too_large,
                    "the request line and headers exceed " + std::to_string(state_->config.limits.max_header_bytes) + " bytes"},
                   true);
+  if (ec == http::error::body_limit)
+    return refuse({api::errc::body_too_large, "the body is larger than allowed for this endpoint"}, true);
   if (is_parse_error(ec))
     return refuse({api::errc::malformed_request, "the request is not valid HTTP/1.1: " + ec.message()}, true);
   if (ec) return;  // timeout, reset: nobody to answer

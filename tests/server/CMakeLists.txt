@@ -1,5 +1,5 @@
 # Server integration tests: the real d4gr-server on 127.0.0.1, a real Beast client.
-add_executable(server_tests harness.cpp server_test.cpp)
+add_executable(server_tests harness.cpp server_test.cpp security_test.cpp)
 target_link_libraries(server_tests PRIVATE d4gr_api d4gr_engine Boost::headers Threads::Threads GTest::gtest_main d4gr_warnings)
 target_compile_definitions(server_tests PRIVATE
   D4GR_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -115,6 +116,10 @@ bool server_process::start(const std::vector<std::string>& extra) {
   ++starts_;
   pid_ = fork();
   if (pid_ == 0) {
+    if (fd_limit_ > 0) {
+      rlimit rl{static_cast<rlim_t>(fd_limit_), static_cast<rlim_t>(fd_limit_)};
+      setrlimit(RLIMIT_NOFILE, &rl);
+    }
     int fd = open(log_path().c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
     if (fd >= 0) {
       dup2(fd, 1);
@@ -188,6 +193,57 @@ int server_process::terminate(std::chrono::seconds deadline) {
   return code;
 }
 
+double server_process::cpu_seconds() const {
+  std::ifstream in("/proc/" + std::to_string(pid_) + "/stat");
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const auto close = text.rfind(')');
+  if (close == std::string::npos) return -1;
+  std::istringstream rest(text.substr(close + 2));
+  std::string field;
+  double utime = 0, stime = 0;
+  // Fields after the command: state(3) ... utime(14) stime(15).
+  for (int i = 3; i <= 15 && rest >> field; ++i) {
+    if (i == 14) utime = std::stod(field);
+    if (i == 15) stime = std::stod(field);
+  }
+  return (utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
+std::string raw_exchange(unsigned short port, const std::string& bytes, std::chrono::milliseconds timeout) {
+  net::io_context ioc;
+  tcp::socket sock(ioc);
+  boost::system::error_code ec;
+  sock.connect({net::ip::make_address("127.0.0.1"), port}, ec);
+  if (ec) return {};
+  // Write what the server lets us write; a server may answer and stop reading early.
+  net::write(sock, net::buffer(bytes), ec);
+  std::string out;
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  sock.non_blocking(true, ec);
+  char buf[16384];
+  while (std::chrono::steady_clock::now() < end) {
+    const auto n = sock.read_some(net::buffer(buf), ec);
+    if (ec == net::error::would_block) {
+      struct timespec ts{0, 2'000'000};
+      nanosleep(&ts, nullptr);
+      continue;
+    }
+    if (ec) break;
+    out.append(buf, n);
+  }
+  return out;
+}
+
+int raw_status(const std::string& raw) {
+  if (raw.rfind("HTTP/1.1 ", 0) != 0 || raw.size() < 12) return 0;
+  return std::atoi(raw.substr(9, 3).c_str());
+}
+
+std::string raw_body(const std::string& raw) {
+  const auto p = raw.find("\r\n\r\n");
+  return p == std::string::npos ? std::string() : raw.substr(p + 4);
+}
+
 std::string server_process::log() const {
   std::ifstream in(log_path());
   std::stringstream s;
@@ -243,7 +299,11 @@ http_result http_client::request(const std::string& method, const std::string& t
                                  const std::string& token, const std::map<std::string, std::string>& headers) {
   for (int attempt = 0; attempt < 2; ++attempt) {
     if (!impl_->open) impl_->connect();
-    http::request<http::string_body> req{http::string_to_verb(method), target, 11};
+    http::request<http::string_body> req;
+    req.version(11);
+    req.target(target);
+    if (http::string_to_verb(method) == http::verb::unknown) req.method_string(method);  // made-up verbs too
+    else req.method(http::string_to_verb(method));
     req.set(http::field::host, "127.0.0.1");
     if (!token.empty()) req.set(http::field::authorization, "Bearer " + token);
     for (const auto& [k, v] : headers) req.set(k, v);
@@ -264,6 +324,7 @@ http_result http_client::request(const std::string& method, const std::string& t
     http::response<http::string_body> res;
     http::response_parser<http::string_body> parser;
     parser.body_limit(64 * 1024 * 1024);
+    if (method == "HEAD") parser.skip(true);  // a HEAD answer has headers only
     done = false;
     beast::error_code rec;
     http::async_read(impl_->stream(), impl_->buffer, parser, [&](beast::error_code ec, std::size_t) {

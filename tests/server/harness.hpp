@@ -34,7 +34,7 @@ class server_process {
   ~server_process();  // kills the server if still running, removes the directory
 
   const std::string& dir() const { return dir_; }
-  std::string db() const { return dir_ + "/d4gr.db"; }
+  std::string db() const { return db_override_.empty() ? dir_ + "/d4gr.db" : db_override_; }
   std::string log_path() const { return dir_ + "/server.log"; }
 
   // `d4gr-server token create` on this database; the printed secret.
@@ -48,10 +48,19 @@ class server_process {
   int terminate(std::chrono::seconds deadline = std::chrono::seconds(20));
   bool running() const { return pid_ > 0; }
   unsigned short port() const { return port_; }
+  pid_t pid() const { return pid_; }
   std::string log() const;
+  // The server's user + system CPU time so far, in seconds (from /proc).
+  double cpu_seconds() const;
+  // Applied to the next start(): RLIMIT_NOFILE (soft and hard) of the server.
+  void set_descriptor_limit(int n) { fd_limit_ = n; }
+  // Applied to the next start(): the database path (default dir()/d4gr.db).
+  void set_db(std::string path) { db_override_ = std::move(path); }
 
  private:
   std::string dir_;
+  std::string db_override_;
+  int fd_limit_ = 0;
   pid_t pid_ = -1;
   unsigned short port_ = 0;
   int starts_ = 0;
@@ -64,6 +73,16 @@ struct http_result {
   json json_body() const;
   std::string header(const std::string& name) const;
 };
+
+// Writes `bytes` verbatim to a fresh connection, then reads until the server
+// closes or `timeout` passes: what the server sent. For requests a well-formed
+// client cannot send (garbage request lines, raw paths, bad framing).
+std::string raw_exchange(unsigned short port, const std::string& bytes,
+                         std::chrono::milliseconds timeout = std::chrono::milliseconds(5000));
+// The status of the first response in `raw` (0 when there is none).
+int raw_status(const std::string& raw);
+// The body of the first response in `raw` (after the blank line).
+std::string raw_body(const std::string& raw);
 
 // One keep-alive HTTP/1.1 connection.
 class http_client {
