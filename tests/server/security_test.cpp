@@ -2,6 +2,7 @@
 // real d4gr-server binary, each asserting the status, the body, and that
 // nothing was written or leaked.
 #include <gtest/gtest.h>
+#include <signal.h>
 #include <sys/mount.h>
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -433,6 +434,62 @@ TEST(SecurityLimits, DescriptorExhaustionBacksOffAndRecovers) {
       return false;
     }
   }));
+  EXPECT_EQ(s.terminate(), 0) << s.log();
+}
+
+}  // namespace
+}  // namespace d4gr::test
+
+namespace d4gr::test {
+namespace {
+
+TEST(SecurityShutdown, ABackloggedSigtermStillSends1001BeforeTheDeadline) {
+  // Enough queued planning that the steps in flight outlast the deadline.
+  server_process s;
+  const std::string tok = s.create_token("admin");
+  ASSERT_TRUE(s.start({"--events-per-second", "100000", "--events-burst", "100000", "--shutdown-timeout", "2",
+                       "--workers", "1", "--max-sessions-per-user", "100"}))
+      << s.log();
+  std::vector<std::unique_ptr<ws_client>> clients;
+  for (int i = 0; i < 16; ++i) {
+    http_client c(s.port());
+    auto r = c.post("/v1/sessions", json{{"domain", "kitchen"}, {"policy", "d4gr"}, {"user_id", "u"}}, tok);
+    ASSERT_EQ(r.status, 201) << r.body;
+    clients.push_back(std::make_unique<ws_client>(s.port(), "/v1/sessions/" + r.json_body()["id"].get<std::string>() + "/ws", tok));
+    ASSERT_TRUE(clients.back()->connected());
+  }
+  for (auto& ws : clients)
+    for (int k = 0; k < 60; ++k)
+      ws->send(json{{"type", "sensor"}, {"readings", {{"faucet_1.state", k % 2 ? "on" : "off"}}}});
+  // Let the server read them all into the sessions' queues, then stop it.
+  ASSERT_TRUE(clients.back()->read());
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  ASSERT_EQ(::kill(s.pid(), SIGTERM), 0);
+  for (auto& ws : clients) {
+    while (ws->read(std::chrono::seconds(10))) {
+    }
+    EXPECT_EQ(ws->close_code(), 1001) << ws->last_error();
+  }
+  EXPECT_EQ(s.terminate(), 0) << s.log();
+  // The case under test: the deadline really came with steps still queued.
+  EXPECT_NE(s.log().find("steps still in flight at the deadline"), std::string::npos) << s.log();
+}
+
+TEST(SecurityInput, InvalidUtf8InATextFrameIsAProtocolCloseAndWritesNothing) {
+  server_process s;
+  const std::string tok = s.create_token("admin");
+  ASSERT_TRUE(s.start()) << s.log();
+  http_client c(s.port());
+  auto r = c.post("/v1/sessions", json{{"domain", "kitchen"}, {"policy", "htn"}, {"user_id", "u"}}, tok);
+  const std::string id = r.json_body()["id"];
+  ws_client ws(s.port(), "/v1/sessions/" + id + "/ws", tok);
+  ASSERT_TRUE(ws.connected());
+  ws.send_text("{\"type\":\"speech\",\"text\":\"\xff\xfe\"}");
+  while (ws.read(std::chrono::seconds(5))) {
+  }
+  EXPECT_EQ(ws.close_code(), 1007);  // RFC 6455: invalid UTF-8 in a text frame
+  EXPECT_EQ(c.get("/v1/sessions/" + id, tok).json_body().value("last_seq", -1), 0);
+  EXPECT_EQ(c.get("/healthz", "").status, 200);
   EXPECT_EQ(s.terminate(), 0) << s.log();
 }
 
