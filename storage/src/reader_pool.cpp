@@ -5,11 +5,11 @@
 namespace d4gr::storage {
 
 ReaderPool::ReaderPool(const std::string& path, std::size_t size,
-                       std::chrono::milliseconds busy_timeout) {
+                       std::chrono::milliseconds busy_timeout, OpenMode mode) {
   size = std::max<std::size_t>(size, 1);
   idle_.reserve(size);
   for (std::size_t i = 0; i < size; ++i) {
-    auto db = std::make_unique<Database>(path, OpenMode::read_write);
+    auto db = std::make_unique<Database>(path, mode);
     db->set_busy_timeout(busy_timeout);
     db->exec("PRAGMA foreign_keys = ON; PRAGMA query_only = ON;");
     idle_.push_back(std::move(db));

@@ -139,14 +139,38 @@ StatementLease::~StatementLease() {
 
 // ---- Database -------------------------------------------------------------------
 
+namespace {
+
+// file:<percent-encoded path>?immutable=1 (RFC 3986 path characters kept as they are).
+std::string immutable_uri(const std::string& path) {
+  static constexpr char hex[] = "0123456789ABCDEF";
+  std::string uri = "file:";
+  for (const unsigned char c : path) {
+    const bool plain = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                       c == '/' || c == '-' || c == '_' || c == '.' || c == '~';
+    if (plain) {
+      uri += static_cast<char>(c);
+    } else {
+      uri += '%';
+      uri += hex[c >> 4];
+      uri += hex[c & 0xf];
+    }
+  }
+  return uri + "?immutable=1";
+}
+
+}  // namespace
+
 Database::Database(const std::string& path, OpenMode mode) : path_(path) {
   int flags = SQLITE_OPEN_NOMUTEX | SQLITE_OPEN_EXRESCODE;
   switch (mode) {
     case OpenMode::read_write_create: flags |= SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE; break;
     case OpenMode::read_write: flags |= SQLITE_OPEN_READWRITE; break;
     case OpenMode::read_only: flags |= SQLITE_OPEN_READONLY; break;
+    case OpenMode::read_only_immutable: flags |= SQLITE_OPEN_READONLY | SQLITE_OPEN_URI; break;
   }
-  const int rc = sqlite3_open_v2(path.c_str(), &db_, flags, nullptr);
+  const std::string name = mode == OpenMode::read_only_immutable ? immutable_uri(path) : path;
+  const int rc = sqlite3_open_v2(name.c_str(), &db_, flags, nullptr);
   if (rc != SQLITE_OK) {
     const std::string message = db_ != nullptr ? sqlite3_errmsg(db_) : sqlite3_errstr(rc);
     close();
@@ -162,7 +186,9 @@ Database::~Database() { close(); }
 Database::Database(Database&& other) noexcept
     : db_(std::exchange(other.db_, nullptr)),
       path_(std::move(other.path_)),
-      cache_(std::move(other.cache_)) {}
+      cache_(std::move(other.cache_)) {
+  adopt_cache();
+}
 
 Database& Database::operator=(Database&& other) noexcept {
   if (this != &other) {
@@ -170,8 +196,15 @@ Database& Database::operator=(Database&& other) noexcept {
     db_ = std::exchange(other.db_, nullptr);
     path_ = std::move(other.path_);
     cache_ = std::move(other.cache_);
+    adopt_cache();
   }
   return *this;
+}
+
+void Database::adopt_cache() noexcept {
+  // Cached statements report errors through their Database; after a move that is this
+  // one, not the moved-from shell (which has no connection, and may be gone).
+  for (auto& entry : cache_) entry.second->db_ = this;
 }
 
 void Database::close() noexcept {
@@ -218,6 +251,8 @@ StatementLease Database::cached(const std::string& sql) {
 }
 
 bool Database::in_transaction() const noexcept { return sqlite3_get_autocommit(db_) == 0; }
+
+bool Database::read_only() const noexcept { return sqlite3_db_readonly(db_, "main") == 1; }
 
 std::int64_t Database::changes() const noexcept { return sqlite3_changes64(db_); }
 

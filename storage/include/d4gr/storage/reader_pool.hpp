@@ -37,7 +37,9 @@ class ReaderPool {
     std::unique_ptr<Database> db_;
   };
 
-  ReaderPool(const std::string& path, std::size_t size, std::chrono::milliseconds busy_timeout);
+  // `mode` is read_write (see above) or read_only_immutable (a read-only file system).
+  ReaderPool(const std::string& path, std::size_t size, std::chrono::milliseconds busy_timeout,
+             OpenMode mode = OpenMode::read_write);
 
   Lease acquire();
 

@@ -66,6 +66,8 @@ class Statement {
   std::string sql() const;
 
  private:
+  friend class Database;  // re-points its cached statements when it is moved
+
   void check_bind(int rc, int index);
 
   Database* db_ = nullptr;
@@ -88,7 +90,11 @@ class StatementLease {
   Statement* statement_;
 };
 
-enum class OpenMode { read_write_create, read_write, read_only };
+// read_write(_create) falls back to read-only, as SQLite does, when the file cannot be
+// opened for writing (check Database::read_only()). read_only_immutable opens with
+// `immutable=1`: no locks and no -shm, the only way to read a WAL database on a
+// read-only file system that has no -shm file; correct only while nobody can write it.
+enum class OpenMode { read_write_create, read_write, read_only, read_only_immutable };
 
 class Database {
  public:
@@ -112,6 +118,9 @@ class Database {
 
   // True while a transaction is open (SQLite may end one on its own after some errors).
   bool in_transaction() const noexcept;
+  // True when the main database is read-only on this connection (opened read-only, or
+  // SQLite fell back to read-only because the file or file system is not writable).
+  bool read_only() const noexcept;
   std::int64_t changes() const noexcept;
   sqlite3* handle() const noexcept { return db_; }
   const std::string& path() const noexcept { return path_; }
@@ -121,6 +130,7 @@ class Database {
 
  private:
   void close() noexcept;
+  void adopt_cache() noexcept;
 
   sqlite3* db_ = nullptr;
   std::string path_;
