@@ -37,6 +37,7 @@ const char* to_string(errc e) noexcept {
     case errc::invalid_argument: return "invalid_argument";
     case errc::schema_too_new: return "schema_too_new";
     case errc::io_error: return "io_error";
+    case errc::unavailable: return "unavailable";
   }
   return "unknown";
 }
@@ -54,6 +55,20 @@ errc errc_from_sqlite(int sqlite_code) noexcept {
       return errc::already_exists;
     case SQLITE_CONSTRAINT_FOREIGNKEY:
       return errc::not_found;
+    // The I/O errors of putting bytes on the disk: out of space, quota, a read-only or
+    // failing device. The data already committed is intact, so retrying later is right.
+    case SQLITE_IOERR_WRITE:
+    case SQLITE_IOERR_FSYNC:
+    case SQLITE_IOERR_DIR_FSYNC:
+    case SQLITE_IOERR_TRUNCATE:
+    case SQLITE_IOERR_DELETE:
+    case SQLITE_IOERR_SHMOPEN:
+    case SQLITE_IOERR_SHMSIZE:
+    case SQLITE_IOERR_SHMMAP:
+    case SQLITE_IOERR_BEGIN_ATOMIC:
+    case SQLITE_IOERR_COMMIT_ATOMIC:
+    case SQLITE_IOERR_ROLLBACK_ATOMIC:
+      return errc::unavailable;
     default:
       break;
   }
@@ -61,6 +76,9 @@ errc errc_from_sqlite(int sqlite_code) noexcept {
     case SQLITE_BUSY:
     case SQLITE_LOCKED:
       return errc::busy;
+    case SQLITE_FULL:
+    case SQLITE_READONLY:  // every SQLITE_READONLY_* extended code
+      return errc::unavailable;
     case SQLITE_CONSTRAINT:
     case SQLITE_MISMATCH:
     case SQLITE_RANGE:
@@ -69,6 +87,11 @@ errc errc_from_sqlite(int sqlite_code) noexcept {
     default:
       return errc::io_error;
   }
+}
+
+errc errc_from_sqlite_write(int sqlite_code) noexcept {
+  if ((sqlite_code & 0xff) == SQLITE_CANTOPEN) return errc::unavailable;
+  return errc_from_sqlite(sqlite_code);
 }
 
 Status::Status(errc code, std::string message) : code_(code), message_(std::move(message)) {}
@@ -86,5 +109,11 @@ std::ostream& operator<<(std::ostream& os, const Status& s) { return os << s.to_
 
 StorageError::StorageError(errc code, int sqlite_code, const std::string& message)
     : std::runtime_error(message), code_(code), sqlite_code_(sqlite_code) {}
+
+Status StorageError::to_write_status() const {
+  // Only CANTOPEN reads differently on a write; every other code stands as thrown.
+  const bool cantopen = sqlite_code_ != 0 && (sqlite_code_ & 0xff) == SQLITE_CANTOPEN;
+  return Status{cantopen ? errc::unavailable : code_, what()};
+}
 
 }  // namespace d4gr::storage

@@ -71,8 +71,38 @@ CREATE TABLE token_users (
 CREATE INDEX token_users_by_user ON token_users (user_id);
 )sql";
 
-constexpr std::array<Migration, 1> all_migrations{{
+// Version 2: the exact domain a session started with, and the store's write probe.
+//
+// domain_documents is content-addressed (sha256 = SHA-256 hex of `document`), so the same
+// text is stored once and a row never changes. sessions.domain_sha256 points at it (NULL
+// for sessions created before version 2, or without a stored document); the foreign key
+// makes a session that names a missing document impossible. write_probe is the one-row
+// table the writer's background probe updates to find out whether the disk takes writes
+// again (writer.hpp).
+constexpr std::string_view migration_2 = R"sql(
+CREATE TABLE domain_documents (
+  sha256        TEXT    PRIMARY KEY NOT NULL CHECK (length(sha256) = 64),
+  name          TEXT    NOT NULL,
+  document      TEXT    NOT NULL,
+  created_at_ms INTEGER NOT NULL
+) STRICT;
+
+CREATE TRIGGER domain_documents_no_update BEFORE UPDATE ON domain_documents
+BEGIN
+  SELECT RAISE(ABORT, 'domain documents are content-addressed: UPDATE is not allowed');
+END;
+
+ALTER TABLE sessions ADD COLUMN domain_sha256 TEXT NULL REFERENCES domain_documents (sha256);
+
+CREATE TABLE write_probe (
+  id     INTEGER PRIMARY KEY NOT NULL CHECK (id = 1),
+  writes INTEGER NOT NULL
+) STRICT;
+)sql";
+
+constexpr std::array<Migration, 2> all_migrations{{
     {1, "sessions, append-only events, hashed tokens", migration_1},
+    {2, "domain document versions, sessions.domain_sha256, write probe", migration_2},
 }};
 
 // The bookkeeping table is created outside the numbered list so that it exists before
@@ -102,11 +132,13 @@ int schema_version(Database& db) {
   return static_cast<int>(db.query_int64("PRAGMA user_version"));
 }
 
-int migrate(Database& db) {
+int migrate(Database& db) { return migrate_to(db, latest_schema_version()); }
+
+int migrate_to(Database& db, int target_version) {
   // Fast path without a write lock: an up-to-date database is left untouched.
   const int before = schema_version(db);
   if (before > latest_schema_version()) refuse_newer(before);
-  if (before == latest_schema_version()) return 0;
+  if (before >= target_version) return 0;
 
   Transaction tx(db, Transaction::Mode::immediate);
   const int current = schema_version(db);  // re-read under the write lock
@@ -114,7 +146,7 @@ int migrate(Database& db) {
   int applied = 0;
   db.exec(std::string(bookkeeping_sql));
   for (const Migration& m : all_migrations) {
-    if (m.version <= current) continue;
+    if (m.version <= current || m.version > target_version) continue;
     db.exec(std::string(m.sql));
     Statement record(db, "INSERT INTO schema_migrations (version, name) VALUES (?1, ?2)");
     record.bind_int64(1, m.version).bind_text(2, m.name).run();

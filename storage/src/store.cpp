@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <sqlite3.h>
+#include <sys/statvfs.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -16,6 +17,7 @@
 
 #include "d4gr/storage/reader_pool.hpp"
 #include "d4gr/storage/schema.hpp"
+#include "d4gr/storage/sha256.hpp"
 #include "d4gr/storage/sqlite.hpp"
 
 namespace d4gr::storage {
@@ -24,7 +26,7 @@ namespace {
 
 constexpr const char* session_columns =
     "id, user_id, domain, policy, seed, sensor_reliability, status, created_at_ms, ended_at_ms, "
-    "last_seq, config";
+    "last_seq, config, domain_sha256";
 
 SessionRecord read_session(const Statement& row) {
   SessionRecord s;
@@ -39,6 +41,7 @@ SessionRecord read_session(const Statement& row) {
   s.ended_at_ms = row.column_optional_int64(8);
   s.last_seq = row.column_int64(9);
   s.config = row.column_text(10);
+  if (!row.column_is_null(11)) s.domain_sha256 = row.column_text(11);
   return s;
 }
 
@@ -81,8 +84,7 @@ void sync_directory(const std::filesystem::path& file) {
 class Checkpointer {
  public:
   Checkpointer(const std::string& path, std::chrono::milliseconds busy_timeout, std::chrono::milliseconds interval)
-      : db_(path, OpenMode::read_write_create), interval_(interval) {
-    db_.set_busy_timeout(busy_timeout);
+      : path_(path), busy_timeout_(busy_timeout), interval_(interval) {
     thread_ = std::thread([this] { run(); });
   }
   ~Checkpointer() {
@@ -101,29 +103,92 @@ class Checkpointer {
     std::unique_lock lock(mutex_);
     while (!cv_.wait_for(lock, interval_, [this] { return stopping_; })) {
       lock.unlock();
-      int frames = 0, done = 0;
-      sqlite3_wal_checkpoint_v2(db_.handle(), nullptr, SQLITE_CHECKPOINT_PASSIVE, &frames, &done);  // best effort
+      checkpoint_once();
       lock.lock();
     }
   }
 
-  Database db_;
+  // Best effort: a failure (full disk, read-only file) only delays the next checkpoint.
+  void checkpoint_once() noexcept {
+    try {
+      // A connection SQLite opened read-only (the file was not writable then) can never
+      // checkpoint; open it again, since the store may have become writable since.
+      if (!db_ || db_->read_only()) {
+        db_.reset();
+        db_.emplace(path_, OpenMode::read_write);
+        db_->set_busy_timeout(busy_timeout_);
+      }
+      int frames = 0, done = 0;
+      sqlite3_wal_checkpoint_v2(db_->handle(), nullptr, SQLITE_CHECKPOINT_PASSIVE, &frames, &done);
+    } catch (const StorageError&) {
+      db_.reset();
+    }
+  }
+
+  std::string path_;
+  std::chrono::milliseconds busy_timeout_;
   std::chrono::milliseconds interval_;
+  std::optional<Database> db_;  // used by the checkpointer thread only
   std::mutex mutex_;
   std::condition_variable cv_;
   bool stopping_ = false;
   std::thread thread_;
 };
 
+bool on_read_only_file_system(const std::string& path) {
+  std::filesystem::path dir = std::filesystem::path(path).parent_path();
+  if (dir.empty()) dir = ".";
+  struct statvfs fs {};
+  return ::statvfs(dir.c_str(), &fs) == 0 && (fs.f_flag & ST_RDONLY) != 0;
+}
+
+// Pragmas of the write connection; the file must already be in (or switch to) WAL.
+void configure_write_connection(Database& db, const std::string& path) {
+  const std::string journal_mode = db.query_text("PRAGMA journal_mode = WAL");
+  if (journal_mode != "wal") {
+    throw StorageError(errc::io_error, 0,
+                       "cannot use WAL journal mode on '" + path + "' (got '" + journal_mode +
+                           "'); d4gr needs a database file on a local file system");
+  }
+  db.exec("PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON; PRAGMA wal_autocheckpoint = 0;");
+}
+
+// The probe's way back from a read-only start (writer.hpp): a fresh write connection.
+Database open_write_connection(const std::string& path, std::chrono::milliseconds busy_timeout) {
+  Database db(path, OpenMode::read_write);
+  db.set_busy_timeout(busy_timeout);
+  if (!db.read_only()) configure_write_connection(db, path);
+  return db;
+}
+
+// How Store::open found the file.
+struct OpenedAs {
+  OpenMode reader_mode = OpenMode::read_write;
+  std::optional<std::string> read_only_reason;  // set: the store starts unwritable
+  bool immutable = false;                        // read-only for good (no checkpointer)
+};
+
 }  // namespace
 
 struct Store::Impl {
-  Impl(std::string path_in, const StoreOptions& options_in, Database db)
+  Impl(std::string path_in, const StoreOptions& options_in, Database db, OpenedAs opened)
       : path(std::move(path_in)),
         options(options_in),
-        readers(path, options.reader_connections, options.busy_timeout),
-        checkpointer(path, options.busy_timeout, std::chrono::milliseconds(250)),
-        writer(std::move(db), WriterOptions{options.queue_capacity, options.max_batch}) {}
+        readers(path, options.reader_connections, options.busy_timeout, opened.reader_mode),
+        writer(std::move(db),
+               WriterOptions{options.queue_capacity, options.max_batch, options.probe_interval,
+                             options.min_free_bytes},
+               std::move(opened.read_only_reason),
+               opened.immutable ? ConnectionFactory{}
+                                : ConnectionFactory{[p = path, t = options.busy_timeout] {
+                                    return open_write_connection(p, t);
+                                  }}) {
+    // Started after the writer so its first connection never sees a half-open store.
+    if (!opened.immutable) {
+      checkpointer.emplace(path, options.busy_timeout, std::chrono::milliseconds(250));
+    }
+  }
+  ~Impl() { writer.stop(); }  // drain and join the writer before the checkpointer goes
 
   std::int64_t clamp_limit(std::int64_t limit) const {
     return std::clamp<std::int64_t>(limit, 0, std::max<std::int64_t>(options.max_page, 0));
@@ -132,26 +197,64 @@ struct Store::Impl {
   std::string path;
   StoreOptions options;
   mutable ReaderPool readers;
-  Checkpointer checkpointer;  // stopped after the writer
-  Writer writer;  // last: destroyed (stopped, joined) first
+  Writer writer;
+  std::optional<Checkpointer> checkpointer;  // destroyed (joined) before the writer
 };
 
 Store Store::open(const std::string& path, StoreOptions options) {
-  Database db(path, OpenMode::read_write_create);
+  // On a read-only file system a WAL database without its -shm file cannot be read
+  // normally (SQLITE_CANTOPEN), only as immutable — which would silently ignore frames
+  // still in a -wal file, so immutable is used only when there are none.
+  const bool read_only_fs = on_read_only_file_system(path);
+  std::error_code ec;
+  const auto wal_size = std::filesystem::file_size(path + "-wal", ec);
+  const bool wal_has_frames = !ec && wal_size > 0;
+  if (read_only_fs && !std::filesystem::exists(path, ec)) {
+    throw StorageError(errc::unavailable, SQLITE_CANTOPEN,
+                       "cannot create database '" + path + "': the file system is read-only");
+  }
+  OpenedAs opened;
+  opened.immutable = read_only_fs && !wal_has_frames;
+  if (opened.immutable) opened.reader_mode = OpenMode::read_only_immutable;
+
+  Database db(path, opened.immutable ? OpenMode::read_only_immutable : OpenMode::read_write_create);
   db.set_busy_timeout(options.busy_timeout);
+
+  if (db.read_only()) {
+    const std::string why =
+        read_only_fs ? "'" + path + "' is on a read-only file system"
+                     : "'" + path + "' cannot be opened for writing (file mode or attributes)";
+    int found = 0;
+    try {
+      found = schema_version(db);
+    } catch (const StorageError& error) {
+      throw StorageError(error.code(), error.sqlite_code(),
+                         "database '" + path + "' is read-only (" + why +
+                             ") and cannot be read: " + error.what());
+    }
+    if (found > latest_schema_version()) migrate(db);  // throws schema_too_new
+    if (found < latest_schema_version()) {
+      throw StorageError(errc::unavailable, SQLITE_READONLY,
+                         "database '" + path + "' is read-only (" + why +
+                             ") and needs schema migrations from version " +
+                             std::to_string(found) + " to " +
+                             std::to_string(latest_schema_version()) +
+                             ", which cannot be applied; make it writable and restart d4gr");
+    }
+    db.exec("PRAGMA foreign_keys = ON");
+    opened.read_only_reason =
+        "database is read-only: " + why +
+        (opened.immutable ? "; restart d4gr once it is writable" : "; retrying");
+    return Store(std::make_unique<Impl>(path, options, std::move(db), std::move(opened)));
+  }
+
   // Refuse a newer database before touching it in any way (even switching to WAL).
   if (const int found = schema_version(db); found > latest_schema_version()) {
     migrate(db);  // throws errc::schema_too_new with the explanation
   }
-  const std::string journal_mode = db.query_text("PRAGMA journal_mode = WAL");
-  if (journal_mode != "wal") {
-    throw StorageError(errc::io_error, 0,
-                       "cannot use WAL journal mode on '" + path + "' (got '" + journal_mode +
-                           "'); d4gr needs a database file on a local file system");
-  }
-  db.exec("PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON; PRAGMA wal_autocheckpoint = 0;");
+  configure_write_connection(db, path);
   migrate(db);
-  return Store(std::make_unique<Impl>(path, options, std::move(db)));
+  return Store(std::make_unique<Impl>(path, options, std::move(db), std::move(opened)));
 }
 
 Store::Store(std::unique_ptr<Impl> impl) noexcept : impl_(std::move(impl)) {}
@@ -168,12 +271,15 @@ Status Store::create_session(const SessionRecord& session) {
     return {errc::invalid_argument,
             "a new session must be open, with last_seq 0 and no ended_at_ms"};
   }
-  return impl_->writer.exclusive([&](Database& db) -> Status {
+  if (session.domain_sha256 && !is_sha256_hex(*session.domain_sha256)) {
+    return {errc::invalid_argument, "domain_sha256 must be 64 lower-case hex characters"};
+  }
+  return impl_->writer.write([&](Database& db) -> Status {
     try {
       auto insert = db.cached(
           "INSERT INTO sessions (id, user_id, domain, policy, seed, sensor_reliability, status, "
-          "created_at_ms, ended_at_ms, last_seq, config) "
-          "VALUES (?1, ?2, ?3, ?4, ?5, ?6, 'open', ?7, NULL, 0, ?8)");
+          "created_at_ms, ended_at_ms, last_seq, config, domain_sha256) "
+          "VALUES (?1, ?2, ?3, ?4, ?5, ?6, 'open', ?7, NULL, 0, ?8, ?9)");
       insert->bind_text(1, session.id)
           .bind_text(2, session.user_id)
           .bind_text(3, session.domain)
@@ -182,35 +288,40 @@ Status Store::create_session(const SessionRecord& session) {
           .bind_optional_double(6, session.sensor_reliability)
           .bind_int64(7, session.created_at_ms)
           .bind_text(8, session.config);
+      if (session.domain_sha256) {
+        insert->bind_text(9, *session.domain_sha256);
+      } else {
+        insert->bind_null(9);
+      }
       insert->run();
       return {};
     } catch (const StorageError& error) {
       if (error.code() == errc::already_exists) {
         return {errc::already_exists, "session '" + session.id + "' already exists"};
       }
-      return error.to_status();
+      if (error.code() == errc::not_found) {  // the domain_sha256 foreign key
+        return {errc::not_found, "domain document " + session.domain_sha256.value_or("") +
+                                     " is not stored (put_domain_document first)"};
+      }
+      throw;
     }
   });
 }
 
 Status Store::end_session(const std::string& id, std::int64_t ended_at_ms) {
-  return impl_->writer.exclusive([&](Database& db) -> Status {
-    try {
-      {
-        auto update = db.cached(
-            "UPDATE sessions SET status = 'ended', ended_at_ms = ?2 "
-            "WHERE id = ?1 AND status = 'open'");
-        update->bind_text(1, id).bind_int64(2, ended_at_ms);
-        update->run();
-      }
-      if (db.changes() == 1) return {};
-      auto exists = db.cached("SELECT 1 FROM sessions WHERE id = ?1");
-      exists->bind_text(1, id);
-      if (exists->step()) return {errc::session_ended, "session '" + id + "' is already ended"};
-      return {errc::not_found, "unknown session '" + id + "'"};
-    } catch (const StorageError& error) {
-      return error.to_status();
+  return impl_->writer.write([&](Database& db) -> Status {
+    {
+      auto update = db.cached(
+          "UPDATE sessions SET status = 'ended', ended_at_ms = ?2 "
+          "WHERE id = ?1 AND status = 'open'");
+      update->bind_text(1, id).bind_int64(2, ended_at_ms);
+      update->run();
     }
+    if (db.changes() == 1) return {};
+    auto exists = db.cached("SELECT 1 FROM sessions WHERE id = ?1");
+    exists->bind_text(1, id);
+    if (exists->step()) return {errc::session_ended, "session '" + id + "' is already ended"};
+    return {errc::not_found, "unknown session '" + id + "'"};
   });
 }
 
@@ -330,7 +441,7 @@ Status Store::create_token(const TokenRecord& token) {
     case TokenScope::caregiver:
       break;
   }
-  return impl_->writer.exclusive([&](Database& db) -> Status {
+  return impl_->writer.write([&](Database& db) -> Status {
     try {
       Transaction tx(db, Transaction::Mode::immediate);
       {
@@ -356,7 +467,7 @@ Status Store::create_token(const TokenRecord& token) {
       if (error.code() == errc::already_exists) {
         return {errc::already_exists, "a token with id '" + token.id + "' or this hash exists"};
       }
-      return error.to_status();
+      throw;
     }
   });
 }
@@ -404,23 +515,50 @@ std::vector<TokenRecord> Store::list_tokens() const {
 }
 
 Status Store::revoke_token(const std::string& id, std::int64_t revoked_at_ms) {
-  return impl_->writer.exclusive([&](Database& db) -> Status {
-    try {
-      {
-        auto update = db.cached(
-            "UPDATE tokens SET revoked_at_ms = ?2 WHERE id = ?1 AND revoked_at_ms IS NULL");
-        update->bind_text(1, id).bind_int64(2, revoked_at_ms);
-        update->run();
-      }
-      if (db.changes() == 1) return {};
-      auto exists = db.cached("SELECT 1 FROM tokens WHERE id = ?1");
-      exists->bind_text(1, id);
-      if (exists->step()) return {};  // already revoked: keep the first time
-      return {errc::not_found, "unknown token '" + id + "'"};
-    } catch (const StorageError& error) {
-      return error.to_status();
+  return impl_->writer.write([&](Database& db) -> Status {
+    {
+      auto update = db.cached(
+          "UPDATE tokens SET revoked_at_ms = ?2 WHERE id = ?1 AND revoked_at_ms IS NULL");
+      update->bind_text(1, id).bind_int64(2, revoked_at_ms);
+      update->run();
     }
+    if (db.changes() == 1) return {};
+    auto exists = db.cached("SELECT 1 FROM tokens WHERE id = ?1");
+    exists->bind_text(1, id);
+    if (exists->step()) return {};  // already revoked: keep the first time
+    return {errc::not_found, "unknown token '" + id + "'"};
   });
+}
+
+// ---- domain documents ---------------------------------------------------------------
+
+Status Store::put_domain_document(const std::string& name, const std::string& sha256,
+                                  const std::string& document, std::int64_t created_at_ms) {
+  if (name.empty()) return {errc::invalid_argument, "domain name is empty"};
+  if (!is_sha256_hex(sha256)) {
+    return {errc::invalid_argument, "domain sha256 must be 64 lower-case hex characters"};
+  }
+  // Content addressing is only worth something if the address is the content's.
+  if (const std::string actual = sha256_hex(document); actual != sha256) {
+    return {errc::invalid_argument,
+            "domain sha256 " + sha256 + " is not the SHA-256 of the document (" + actual + ")"};
+  }
+  return impl_->writer.write([&](Database& db) -> Status {
+    auto insert = db.cached(
+        "INSERT INTO domain_documents (sha256, name, document, created_at_ms) "
+        "VALUES (?1, ?2, ?3, ?4) ON CONFLICT (sha256) DO NOTHING");
+    insert->bind_text(1, sha256).bind_text(2, name).bind_text(3, document).bind_int64(4, created_at_ms);
+    insert->run();
+    return {};
+  });
+}
+
+std::optional<std::string> Store::get_domain_document(const std::string& sha256) const {
+  auto lease = impl_->readers.acquire();
+  auto select = lease.db().cached("SELECT document FROM domain_documents WHERE sha256 = ?1");
+  select->bind_text(1, sha256);
+  if (!select->step()) return std::nullopt;
+  return select->column_text(0);
 }
 
 // ---- operations -------------------------------------------------------------------
@@ -469,12 +607,14 @@ Status Store::checkpoint() {
     const int rc = sqlite3_wal_checkpoint_v2(db.handle(), nullptr, SQLITE_CHECKPOINT_TRUNCATE,
                                              &log_frames, &checkpointed);
     if (rc == SQLITE_OK) return {};
-    const errc code = errc_from_sqlite(rc);
+    const errc code = errc_from_sqlite_write(rc);
     return {code, std::string("wal_checkpoint(TRUNCATE): ") + sqlite3_errmsg(db.handle())};
   });
 }
 
 WriterStats Store::writer_stats() const { return impl_->writer.stats(); }
+
+StoreHealth Store::health() const { return impl_->writer.health(); }
 
 StoreInfo Store::info() const {
   return impl_->writer.exclusive([this](Database& db) {

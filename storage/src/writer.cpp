@@ -1,8 +1,10 @@
 #include "d4gr/storage/writer.hpp"
 
 #include <sqlite3.h>
+#include <sys/statvfs.h>
 
 #include <algorithm>
+#include <filesystem>
 #include <future>
 #include <iterator>
 #include <memory>
@@ -45,6 +47,16 @@ Status check_request_shape(const AppendRequest& request) {
   return {};
 }
 
+// Bytes an unprivileged writer may still use on the database's file system; nullopt when
+// unknown (then the probe does not wait for space, it just tries).
+std::optional<std::uint64_t> available_bytes(const std::string& database_path) {
+  std::filesystem::path dir = std::filesystem::path(database_path).parent_path();
+  if (dir.empty()) dir = ".";
+  struct statvfs fs {};
+  if (::statvfs(dir.c_str(), &fs) != 0) return std::nullopt;
+  return static_cast<std::uint64_t>(fs.f_bavail) * static_cast<std::uint64_t>(fs.f_frsize);
+}
+
 void invoke(const AppendCallback& callback, const Status& status) noexcept {
   if (!callback) return;
   try {
@@ -56,11 +68,20 @@ void invoke(const AppendCallback& callback, const Status& status) noexcept {
 
 }  // namespace
 
-Writer::Writer(Database db, WriterOptions options)
-    : options_(options), db_(std::move(db)) {
+Writer::Writer(Database db, WriterOptions options, std::optional<std::string> unwritable_reason,
+               ConnectionFactory reopen)
+    : options_(options), reopen_(std::move(reopen)), db_(std::move(db)) {
   options_.queue_capacity = std::max<std::size_t>(options_.queue_capacity, 1);
   options_.max_batch = std::max<std::size_t>(options_.max_batch, 1);
+  options_.probe_interval = std::max(options_.probe_interval, std::chrono::milliseconds(1));
   stats_.queue_capacity = options_.queue_capacity;
+  health_.since = std::chrono::steady_clock::now();
+  if (unwritable_reason) {
+    health_.writable = false;
+    health_.reason = std::move(*unwritable_reason);
+    health_.transitions = 1;
+    next_probe_ = health_.since + options_.probe_interval;
+  }
   thread_ = std::thread([this] { run(); });
   thread_id_ = thread_.get_id();
 }
@@ -72,6 +93,10 @@ Status Writer::append(AppendRequest request, AppendCallback on_done) {
   {
     std::lock_guard lock(queue_mutex_);
     if (stopping_) return {errc::stopped, "the store is stopping"};
+    if (!health_.writable) {
+      ++stats_.rejected_unavailable;
+      return {errc::unavailable, "the store cannot write now: " + health_.reason};
+    }
     if (queue_.size() >= options_.queue_capacity) {
       ++stats_.rejected_busy;
       return {errc::busy, "write queue full (" + std::to_string(options_.queue_capacity) +
@@ -113,22 +138,117 @@ WriterStats Writer::stats() const {
   return copy;
 }
 
+StoreHealth Writer::health() const {
+  std::lock_guard lock(queue_mutex_);
+  return health_;
+}
+
+Status Writer::refuse_if_unwritable() const {
+  std::lock_guard lock(queue_mutex_);
+  if (health_.writable) return {};
+  return {errc::unavailable, "the store cannot write now: " + health_.reason};
+}
+
+void Writer::mark_unwritable(const std::string& reason) {
+  {
+    std::lock_guard lock(queue_mutex_);
+    if (!health_.writable) return;  // keep the first reason and its time
+    health_.writable = false;
+    health_.reason = reason;
+    health_.last_probe_error.clear();
+    health_.since = std::chrono::steady_clock::now();
+    health_.probes = 0;
+    ++health_.transitions;
+    next_probe_ = health_.since + options_.probe_interval;
+  }
+  queue_cv_.notify_all();  // the writer thread switches to waiting for the next probe
+}
+
+void Writer::settle_connection() noexcept {
+  if (!db_.in_transaction()) return;
+  try {
+    db_.exec("ROLLBACK");
+  } catch (const StorageError&) {
+    // Still in a transaction: the next BEGIN fails and the probe tries again later.
+  }
+}
+
 void Writer::run() {
   std::vector<Pending> group;
   for (;;) {
+    bool probe_now = false;
     {
       std::unique_lock lock(queue_mutex_);
-      queue_cv_.wait(lock, [this] { return stopping_ || !queue_.empty(); });
-      if (queue_.empty()) return;  // stopping, and everything accepted is done
+      if (health_.writable) {
+        queue_cv_.wait(lock, [this] { return stopping_ || !queue_.empty() || !health_.writable; });
+      } else {
+        queue_cv_.wait_until(lock, next_probe_, [this] {
+          return stopping_ || !queue_.empty() || health_.writable;
+        });
+      }
+      if (queue_.empty() && stopping_) return;  // everything accepted is done
       const std::size_t take = std::min(queue_.size(), options_.max_batch);
       group.reserve(take);
       std::move(queue_.begin(), queue_.begin() + static_cast<std::ptrdiff_t>(take),
                 std::back_inserter(group));
       queue_.erase(queue_.begin(), queue_.begin() + static_cast<std::ptrdiff_t>(take));
+      probe_now = group.empty() && !health_.writable &&
+                  std::chrono::steady_clock::now() >= next_probe_;
     }
-    commit_group(group);
-    for (const Pending& pending : group) invoke(pending.on_done, pending.status);
-    group.clear();
+    if (!group.empty()) {
+      commit_group(group);
+      for (const Pending& pending : group) invoke(pending.on_done, pending.status);
+      group.clear();
+    } else if (probe_now) {
+      probe();
+    }
+  }
+}
+
+void Writer::probe() {
+  std::optional<std::string> error;
+  {
+    std::lock_guard lock(db_mutex_);
+    try {
+      settle_connection();
+      if (db_.read_only() && reopen_) {
+        Database fresh = reopen_();
+        if (fresh.read_only()) {
+          throw StorageError(errc::unavailable, SQLITE_READONLY,
+                             "database '" + db_.path() + "' still opens read-only");
+        }
+        db_ = std::move(fresh);
+      }
+      const auto available = available_bytes(db_.path());
+      if (available && *available < options_.min_free_bytes) {
+        throw StorageError(errc::unavailable, SQLITE_FULL,
+                           "only " + std::to_string(*available) + " bytes free beside '" +
+                               db_.path() + "', waiting for " +
+                               std::to_string(options_.min_free_bytes));
+      }
+      Transaction tx(db_, Transaction::Mode::immediate);
+      db_.cached(
+             "INSERT INTO write_probe (id, writes) VALUES (1, 1) "
+             "ON CONFLICT (id) DO UPDATE SET writes = writes + 1")
+          ->run();
+      tx.commit();
+    } catch (const StorageError& failure) {
+      error = failure.to_write_status().to_string();
+    }
+    settle_connection();
+  }
+  {
+    std::lock_guard lock(queue_mutex_);
+    ++health_.probes;
+    if (error) {
+      health_.last_probe_error = *error;
+      next_probe_ = std::chrono::steady_clock::now() + options_.probe_interval;
+      return;
+    }
+    health_.writable = true;
+    health_.reason.clear();
+    health_.last_probe_error.clear();
+    health_.since = std::chrono::steady_clock::now();
   }
 }
 
@@ -137,9 +257,11 @@ void Writer::commit_group(std::vector<Pending>& group) {
   std::uint64_t transactions = 0;
   std::uint64_t failed_transactions = 0;
   LatencyHistogram latencies;
+  std::optional<std::string> unavailable;  // why the disk refused, if it did
 
   // One transaction around `requests`; fills in their statuses. Throws StorageError
-  // when BEGIN/COMMIT fails or SQLite abandoned the transaction.
+  // when BEGIN/COMMIT fails or SQLite abandoned the transaction (the Transaction's
+  // destructor then rolls back whatever SQLite left open).
   auto attempt = [&](Pending* first, Pending* last) {
     const auto start = clock::now();
     Transaction tx(db_, Transaction::Mode::immediate);
@@ -148,29 +270,56 @@ void Writer::commit_group(std::vector<Pending>& group) {
     latencies.observe(std::chrono::duration<double, std::milli>(clock::now() - start).count());
     ++transactions;
   };
+  // Every request of a failed transaction fails: none is ok unless its COMMIT was.
+  auto fail_all = [&](Pending* first, Pending* last, const Status& status) {
+    for (Pending* p = first; p != last; ++p) p->status = status;
+  };
 
   {
     std::lock_guard lock(db_mutex_);
-    try {
-      attempt(group.data(), group.data() + group.size());
-    } catch (const StorageError& group_error) {
-      ++failed_transactions;
-      if (group.size() == 1) {
-        group.front().status = group_error.to_status();
-      } else {
-        // The group was rolled back as a whole; retry each request on its own so only
-        // the ones that really cannot be written fail.
-        for (Pending& pending : group) {
-          try {
-            attempt(&pending, &pending + 1);
-          } catch (const StorageError& error) {
-            ++failed_transactions;
-            pending.status = error.to_status();
+    Pending* const begin = group.data();
+    Pending* const end = group.data() + group.size();
+    if (Status refused = refuse_if_unwritable(); !refused.ok()) {
+      // Queued before the store turned unwritable: fail fast, leave the disk alone.
+      fail_all(begin, end, refused);
+    } else {
+      settle_connection();
+      try {
+        attempt(begin, end);
+      } catch (const StorageError& group_error) {
+        ++failed_transactions;
+        settle_connection();
+        const Status status = group_error.to_write_status();
+        if (group.size() == 1 || status == errc::unavailable) {
+          // A full or read-only disk fails the single retries too; don't hammer it.
+          fail_all(begin, end, status);
+        } else {
+          // The group was rolled back as a whole; retry each request on its own so only
+          // the ones that really cannot be written fail.
+          for (Pending* p = begin; p != end; ++p) {
+            try {
+              attempt(p, p + 1);
+            } catch (const StorageError& error) {
+              ++failed_transactions;
+              settle_connection();
+              p->status = error.to_write_status();
+              if (p->status == errc::unavailable) {
+                fail_all(p + 1, end, p->status);
+                break;
+              }
+            }
           }
+        }
+      }
+      for (const Pending& pending : group) {
+        if (pending.status == errc::unavailable) {
+          unavailable = pending.status.to_string();
+          break;
         }
       }
     }
   }
+  if (unavailable) mark_unwritable(*unavailable);
 
   std::lock_guard lock(queue_mutex_);
   stats_.transactions += transactions;
@@ -204,7 +353,7 @@ Status Writer::apply_in_savepoint(const AppendRequest& request) {
     // SQLite may abandon the whole transaction after some errors (I/O, out of memory);
     // then the group cannot go on and must be retried request by request.
     if (!db_.in_transaction()) throw;
-    return error.to_status();
+    return error.to_write_status();
   }
 }
 

@@ -8,6 +8,11 @@
 // full ...), reads return std::optional / std::vector. A read throws StorageError only
 // when SQLite itself fails (I/O error, corruption), which no caller can fix by retrying.
 //
+// Storage faults are a state, not a bug: a full disk, a read-only file or file system,
+// or a failing write/fsync is errc::unavailable (retryable, HTTP 503 + Retry-After), and
+// the Store tracks it (Store::health()). io_error is kept for what a retry cannot fix
+// (corruption, misuse, unexpected SQLite failures).
+//
 // errc is a std::error_code enum, so a Status converts to std::error_code for callers
 // that already speak that language (e.g. Asio completion handlers).
 #pragma once
@@ -30,7 +35,10 @@ enum class errc {
   bad_sequence,      // seq numbers not exactly last_seq+1, +2, ... (a caller bug: 500)
   invalid_argument,  // a malformed record (empty id, bad hash, wrong user count) (400)
   schema_too_new,    // the database was written by a newer d4gr; refused
-  io_error,          // any other SQLite failure (500)
+  io_error,          // any other SQLite failure: corruption, misuse ... (500)
+  unavailable,       // the store cannot write now: disk full, read-only, write/fsync I/O
+                     // error. Retryable: HTTP 503 storage_unavailable with Retry-After.
+                     // Reads keep working; writes resume by themselves (Store::health()).
 };
 
 const std::error_category& storage_category() noexcept;
@@ -39,8 +47,16 @@ std::error_code make_error_code(errc e) noexcept;
 const char* to_string(errc e) noexcept;
 std::ostream& operator<<(std::ostream& os, errc e);
 
-// Maps an SQLite (extended) result code to the closest errc.
+// Maps an SQLite (extended) result code to the closest errc. unavailable for
+// SQLITE_FULL, every SQLITE_READONLY_*, and the SQLITE_IOERR_* codes of writing,
+// syncing, truncating, deleting and growing files (WRITE, FSYNC, DIR_FSYNC, TRUNCATE,
+// DELETE, SHMOPEN, SHMSIZE, SHMMAP, ...ATOMIC); io_error for the rest of SQLITE_IOERR
+// (reads, locks, CORRUPTFS, DATA) and for SQLITE_CORRUPT / SQLITE_NOTADB.
 errc errc_from_sqlite(int sqlite_code) noexcept;
+// The same, for a failure while writing: also SQLITE_CANTOPEN is unavailable (SQLite
+// could not create or open a journal, WAL or -shm file, e.g. in a read-only directory).
+// On open or on a read, CANTOPEN stays io_error (a wrong path is not a transient fault).
+errc errc_from_sqlite_write(int sqlite_code) noexcept;
 
 // The result of one storage operation: a code plus a human-readable message that
 // names the offending value ("expected seq 4, got 6"). Default-constructed = success.
@@ -74,6 +90,8 @@ class StorageError : public std::runtime_error {
   // The SQLite extended result code, or 0 when the error did not come from SQLite.
   int sqlite_code() const noexcept { return sqlite_code_; }
   Status to_status() const { return Status{code_, what()}; }
+  // to_status() for a failed write: the code re-mapped with errc_from_sqlite_write.
+  Status to_write_status() const;
 
  private:
   errc code_;

@@ -33,6 +33,10 @@ struct SessionRecord {
   std::optional<std::int64_t> ended_at_ms;
   std::int64_t last_seq = 0;  // seq of the last appended event; 0 = no events yet
   std::string config = "{}";  // opaque JSON
+  // SHA-256 hex of the exact domain document the session started with, stored with
+  // Store::put_domain_document before create_session (a foreign key: it must exist).
+  // std::nullopt for sessions created before schema version 2, or without a document.
+  std::optional<std::string> domain_sha256;
 
   friend bool operator==(const SessionRecord&, const SessionRecord&) = default;
 };

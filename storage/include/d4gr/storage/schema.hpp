@@ -34,5 +34,8 @@ int schema_version(Database& db);
 // Brings `db` to latest_schema_version(). Throws StorageError (schema_too_new when the
 // file is newer than this build). Returns the number of migrations applied.
 int migrate(Database& db);
+// Brings `db` up to `target_version` only (for tests and tools that need a database as an
+// older d4gr left it). A no-op when the file is already at or above it.
+int migrate_to(Database& db, int target_version);
 
 }  // namespace d4gr::storage

@@ -18,6 +18,28 @@
 // StorageError only when SQLite itself fails. open() throws StorageError: a file that
 // cannot be opened, or whose schema is newer than this build (errc::schema_too_new).
 //
+// Faults. A full disk, a read-only file or file system, a failing write or fsync is a
+// state, not a bug: the write that hit it fails with errc::unavailable (the server
+// answers 503 storage_unavailable with Retry-After) and health() turns not writable.
+// While so, every write (append, create_session, tokens, domain documents, end_session)
+// fails fast with unavailable — append() RETURNS it and its callback never runs — and a
+// background probe on the writer thread tries a tiny real write every probe_interval
+// once min_free_bytes are free; when it commits, health() is writable again and writes
+// resume by themselves. Reads keep working throughout. No request is ever acknowledged
+// (ok) unless its transaction committed; a failed COMMIT is rolled back and every request
+// in it is called back with the failure. See writer.hpp for the details.
+//
+// Read-only at open. A database that opens only read-only (a read-only mount, a
+// read-only file) with the current schema opens anyway: reads work, health() is not
+// writable ("database is read-only: ..."). If migrations are pending, open() throws
+// StorageError (unavailable, "... is read-only ... needs schema migrations ..."). On a
+// read-only file system the store stays read-only until restart (the file is read as
+// immutable); a read-only file on a writable file system is probed like any fault.
+//
+// Domain versions. put_domain_document() stores a domain document content-addressed by
+// its SHA-256; a session records the one it started with (SessionRecord::domain_sha256),
+// so a restored session replays against exactly that text via get_domain_document().
+//
 // Time. Every timestamp comes from the caller (milliseconds since the Unix epoch).
 //
 // Lifetime. stop() (also run by the destructor) drains the queue — everything accepted
@@ -45,6 +67,10 @@ struct StoreOptions {
   std::size_t max_batch = 512;        // requests per group transaction (1 = no grouping)
   std::size_t reader_connections = 2;
   std::int64_t max_page = 1000;  // upper bound for list_sessions / history limits
+  // While unwritable: the probe's period, and the free space it waits for first
+  // (hysteresis, so a still-full disk does not flap between writable and not).
+  std::chrono::milliseconds probe_interval{500};
+  std::uint64_t min_free_bytes = 1024 * 1024;
 };
 
 // What the open database actually runs with (for /readyz, logs and tests).
@@ -71,7 +97,8 @@ class Store {
 
   // ---- sessions ----
   // Inserts a new session. It must be open with last_seq 0 and no ended_at_ms.
-  // already_exists on a duplicate id; invalid_argument on an empty id / user_id.
+  // already_exists on a duplicate id; invalid_argument on an empty id / user_id or a
+  // malformed domain_sha256; not_found when domain_sha256 names no stored document.
   Status create_session(const SessionRecord& session);
   // Ends the session now (does not wait for queued appends; to end a session in order
   // with its last events, set AppendRequest::end_at_ms instead). not_found /
@@ -85,8 +112,9 @@ class Store {
 
   // ---- the dialogue history ----
   // Queues events for durable append (see writer.hpp). Returns ok when accepted — then
-  // `on_durable` runs exactly once on the writer thread, after commit or failure — or
-  // busy (queue full) / stopped / bad_sequence / invalid_argument, and then it never runs.
+  // `on_durable` runs exactly once on the writer thread, after commit or failure (which
+  // may be unavailable) — or busy (queue full) / unavailable (the store cannot write now)
+  // / stopped / bad_sequence / invalid_argument, and then it never runs.
   Status append(AppendRequest request, AppendCallback on_durable);
   // Blocks until the request is durable (or failed). For tests and tools.
   Status append_sync(AppendRequest request);
@@ -109,6 +137,15 @@ class Store {
   // Marks the token revoked; revoking again is ok and keeps the first time. not_found.
   Status revoke_token(const std::string& id, std::int64_t revoked_at_ms);
 
+  // ---- domain documents ----
+  // Stores a domain document under its content address. `sha256` must be sha256_hex(
+  // document) (sha256.hpp) — checked: invalid_argument otherwise, or for an empty name.
+  // Idempotent: storing the same text again is ok and keeps the first name and time.
+  Status put_domain_document(const std::string& name, const std::string& sha256,
+                             const std::string& document, std::int64_t created_at_ms);
+  // The document text stored under `sha256`; std::nullopt when there is none.
+  std::optional<std::string> get_domain_document(const std::string& sha256) const;
+
   // ---- operations ----
   // Writes a consistent copy of the live database to `path` with the SQLite online
   // backup API (the server keeps running). The copy is written beside `path` and
@@ -118,6 +155,9 @@ class Store {
   // busy when readers or writers kept it from completing.
   Status checkpoint();
   WriterStats writer_stats() const;
+  // Whether writes are possible now, why not, and since when (thread-safe, cheap: for
+  // /readyz and metrics).
+  StoreHealth health() const;
   StoreInfo info() const;
   // Drains and stops the writer (see Lifetime above). Reads keep working afterwards.
   void stop();

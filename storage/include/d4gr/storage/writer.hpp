@@ -14,7 +14,8 @@
 // So N concurrent sessions cost one fsync per group, not one per append, and a request
 // that fails its checks (wrong seq, unknown or ended session) is rolled back alone
 // without poisoning the others. If BEGIN or COMMIT itself fails, the group is retried
-// one request per transaction, so only the requests that really cannot be written fail.
+// one request per transaction, so only the requests that really cannot be written fail
+// (not when the failure is errc::unavailable: see Faults below).
 //
 // A full queue makes append() return errc::busy immediately: the caller's thread never
 // blocks on storage (the server answers 503). Callbacks run on the writer thread and
@@ -77,6 +78,7 @@ struct WriterStats {
   std::uint64_t requests_failed = 0;
   std::uint64_t events_committed = 0;
   std::uint64_t rejected_busy = 0;  // append() calls refused because the queue was full
+  std::uint64_t rejected_unavailable = 0;  // append() calls refused while unwritable
   std::size_t queue_depth = 0;
   std::size_t queue_capacity = 0;
 };
@@ -84,12 +86,37 @@ struct WriterStats {
 struct WriterOptions {
   std::size_t queue_capacity = 4096;  // requests waiting; beyond this append() is busy
   std::size_t max_batch = 512;        // requests per group transaction (1 = no grouping)
+  // While unwritable: how often the probe tries a write, and the free space (statvfs
+  // f_bavail of the database's directory) it needs before it tries.
+  std::chrono::milliseconds probe_interval{500};
+  std::uint64_t min_free_bytes = 1024 * 1024;
 };
+
+// Whether the store can write now (thread-safe snapshot; Store::health()).
+struct StoreHealth {
+  bool writable = true;
+  // Empty while writable; otherwise why not, e.g. "unavailable: database or disk is full
+  // (...)" or "database is read-only: ...". It names the fault that turned the store
+  // unwritable; last_probe_error says how the latest probe failed.
+  std::string reason;
+  std::string last_probe_error;
+  // When `writable` last changed (steady clock: for "unwritable for 12 s", never stored).
+  std::chrono::steady_clock::time_point since{};
+  std::uint64_t probes = 0;       // probes tried since it turned unwritable
+  std::uint64_t transitions = 0;  // writable -> unwritable changes since open
+};
+
+// Opens a fresh, configured write connection to the same file; used by the probe when
+// the current one is read-only. Throws StorageError.
+using ConnectionFactory = std::function<Database()>;
 
 class Writer {
  public:
   // Takes the (configured, migrated) write connection and starts the writer thread.
-  Writer(Database db, WriterOptions options);
+  // With `unwritable_reason` set the writer starts unwritable (a read-only database at
+  // open) and probes; `reopen` (optional) replaces a read-only connection for a probe.
+  Writer(Database db, WriterOptions options, std::optional<std::string> unwritable_reason = {},
+         ConnectionFactory reopen = {});
   ~Writer();  // stop()
   Writer(const Writer&) = delete;
   Writer& operator=(const Writer&) = delete;
@@ -105,13 +132,34 @@ class Writer {
   void stop();
 
   WriterStats stats() const;
+  StoreHealth health() const;
 
   // Runs `f(Database&)` on the write connection on the calling thread, serialised with
-  // the group transactions (for the rare synchronous writes: sessions, tokens).
+  // the group transactions (for reads of connection state and checkpoints; for writes
+  // use write()).
   template <class F>
   decltype(auto) exclusive(F&& f) {
     std::lock_guard lock(db_mutex_);
     return std::forward<F>(f)(db_);
+  }
+
+  // A synchronous write (sessions, tokens, domain documents): `f(Database&)` returns a
+  // Status and may throw StorageError (mapped with to_write_status()). Fails fast with
+  // unavailable while unwritable; an unavailable outcome turns the writer unwritable.
+  template <class F>
+  Status write(F&& f) {
+    std::lock_guard lock(db_mutex_);
+    if (Status refused = refuse_if_unwritable(); !refused.ok()) return refused;
+    Status status;
+    try {
+      settle_connection();
+      status = std::forward<F>(f)(db_);
+    } catch (const StorageError& error) {
+      status = error.to_write_status();
+    }
+    settle_connection();
+    if (status == errc::unavailable) mark_unwritable(status.to_string());
+    return status;
   }
 
  private:
@@ -125,17 +173,28 @@ class Writer {
   void commit_group(std::vector<Pending>& group);
   Status apply_in_savepoint(const AppendRequest& request);
   Status apply(const AppendRequest& request);
+  void probe();
+  // Rolls back a transaction a failed statement left open, so the connection stays
+  // usable (SQLite ends some transactions itself on SQLITE_FULL / IOERR, not all).
+  // Caller holds db_mutex_.
+  void settle_connection() noexcept;
+  Status refuse_if_unwritable() const;
+  void mark_unwritable(const std::string& reason);
 
   WriterOptions options_;
+  ConnectionFactory reopen_;
 
   mutable std::mutex db_mutex_;  // guards db_
   Database db_;
 
-  mutable std::mutex queue_mutex_;  // guards queue_, stopping_, stats_
+  // Guards queue_, stopping_, stats_, health_, next_probe_. Lock order: db_mutex_ first.
+  mutable std::mutex queue_mutex_;
   std::condition_variable queue_cv_;
   std::deque<Pending> queue_;
   bool stopping_ = false;
   WriterStats stats_;
+  StoreHealth health_;
+  std::chrono::steady_clock::time_point next_probe_{};
 
   std::thread thread_;  // starts after everything above is constructed
   std::thread::id thread_id_;  // set once in the constructor; read by append_sync
