@@ -8,6 +8,7 @@
 
 #include "d4gr/storage/error.hpp"
 #include "d4gr/storage/schema.hpp"
+#include "d4gr/storage/sha256.hpp"
 #include "d4gr/storage/sqlite.hpp"
 #include "d4gr/storage/store.hpp"
 #include "temp_dir.hpp"
@@ -73,6 +74,58 @@ TEST(Schema, MigratesAFileFromVersionZero) {
   EXPECT_EQ(schema_version(db), 0);
   EXPECT_EQ(migrate(db), static_cast<int>(migrations().size()));
   EXPECT_EQ(schema_version(db), latest_schema_version());
+}
+
+TEST(Schema, AVersionOneDatabaseMigratesAndKeepsItsRows) {
+  TempDir dir;
+  const std::string path = dir.file("d4gr.db");
+  {
+    // The file as a d4gr of schema version 1 left it, with rows in every table.
+    Database db(path);
+    ASSERT_EQ(migrate_to(db, 1), 1);
+    ASSERT_EQ(schema_version(db), 1);
+    db.exec(
+        "INSERT INTO sessions (id, user_id, domain, policy, seed, sensor_reliability, status, "
+        "created_at_ms, ended_at_ms, last_seq, config) VALUES "
+        "('s1', 'u1', 'kitchen', 'd4gr', 7, 0.8, 'open', 100, NULL, 2, '{\"k\":1}'),"
+        "('s2', 'u2', 'blocks', 'random', 8, NULL, 'ended', 200, 300, 0, '{}');"
+        "INSERT INTO events (session_id, seq, time_ms, kind, payload) VALUES "
+        "('s1', 1, 110, 'sensor', '{\"a\":1}'), ('s1', 2, 120, 'question', '{}');"
+        "INSERT INTO tokens (id, hash, scope, created_at_ms, revoked_at_ms, label) VALUES "
+        "('t1', '" + std::string(64, 'a') + "', 'device', 5, NULL, 'phone');"
+        "INSERT INTO token_users (token_id, user_id) VALUES ('t1', 'u1');");
+  }
+  Store store = Store::open(path);
+  EXPECT_EQ(store.info().schema_version, latest_schema_version());
+  const auto s1 = store.get_session("s1");
+  ASSERT_TRUE(s1.has_value());
+  EXPECT_EQ(s1->user_id, "u1");
+  EXPECT_EQ(s1->domain, "kitchen");
+  EXPECT_EQ(s1->seed, 7);
+  EXPECT_EQ(s1->sensor_reliability, 0.8);
+  EXPECT_EQ(s1->last_seq, 2);
+  EXPECT_EQ(s1->config, "{\"k\":1}");
+  EXPECT_EQ(s1->domain_sha256, std::nullopt);  // old rows: unknown document
+  const auto s2 = store.get_session("s2");
+  ASSERT_TRUE(s2.has_value());
+  EXPECT_EQ(s2->status, SessionStatus::ended);
+  EXPECT_EQ(s2->ended_at_ms, 300);
+  const auto events = store.all_events("s1");
+  ASSERT_EQ(events.size(), 2U);
+  EXPECT_EQ(events[1], (EventRecord{2, 120, "question", "{}"}));
+  const auto token = store.find_token_by_hash(std::string(64, 'a'));
+  ASSERT_TRUE(token.has_value());
+  EXPECT_EQ(token->user_ids, std::vector<std::string>{"u1"});
+  // The migrated file takes the new column and table, and appends go on after seq 2.
+  const std::string document = "{}";
+  ASSERT_TRUE(store.put_domain_document("kitchen", sha256_hex(document), document, 1).ok());
+  AppendRequest request{"s1", {{3, 130, "sensor", "{}"}}, {}};
+  EXPECT_TRUE(store.append_sync(request).ok());
+  store.stop();
+  Database db(path, OpenMode::read_write);
+  EXPECT_EQ(db.query_int64("SELECT count(*) FROM schema_migrations"), 2);
+  EXPECT_EQ(db.query_text("SELECT name FROM schema_migrations WHERE version = 2"),
+            std::string(migrations()[1].name));
 }
 
 TEST(Schema, NewerDatabaseIsRefused) {
@@ -177,6 +230,23 @@ TEST(Sqlite, ErrorsCarryTheSqliteCodeAndTheSql) {
     EXPECT_EQ(error.sqlite_code(), SQLITE_ERROR);
     EXPECT_EQ(error.code(), errc::io_error);
     EXPECT_NE(std::string(error.what()).find("nowhere"), std::string::npos) << error.what();
+  }
+}
+
+TEST(Sqlite, CachedStatementsReportErrorsThroughAMovedDatabase) {
+  TempDir dir;
+  Database original(dir.file("x.db"));
+  original.exec("CREATE TABLE t (x INTEGER UNIQUE); INSERT INTO t VALUES (1)");
+  original.cached("INSERT INTO t VALUES (1)");  // prepared and cached before the move
+  Database moved(std::move(original));
+  try {
+    moved.cached("INSERT INTO t VALUES (1)")->run();
+    FAIL() << "a duplicate was inserted";
+  } catch (const StorageError& error) {
+    // The connection's own message, not the bare code text of a moved-from shell.
+    EXPECT_NE(std::string(error.what()).find("UNIQUE constraint failed: t.x"), std::string::npos)
+        << error.what();
+    EXPECT_EQ(error.code(), errc::already_exists);
   }
 }
 
