@@ -88,7 +88,7 @@ std::optional<principal> authenticator::authenticate(std::string_view secret) {
 }
 
 std::optional<created_token> create_token(storage::Store& store, storage::TokenScope scope,
-                                          std::vector<std::string> users, std::string label, std::string& error) {
+                                          std::vector<std::string> users, std::string label, storage::Status& status) {
   storage::TokenRecord rec;
   created_token out{authenticator::new_id("tok_"), authenticator::new_secret()};
   rec.id = out.id;
@@ -99,10 +99,8 @@ std::optional<created_token> create_token(storage::Store& store, storage::TokenS
   std::sort(users.begin(), users.end());
   users.erase(std::unique(users.begin(), users.end()), users.end());
   rec.user_ids = std::move(users);
-  if (auto st = store.create_token(rec); !st.ok()) {
-    error = st.to_string();
-    return std::nullopt;
-  }
+  status = store.create_token(rec);
+  if (!status.ok()) return std::nullopt;
   return out;
 }
 

@@ -71,6 +71,6 @@ struct created_token {
   std::string secret;
 };
 std::optional<created_token> create_token(storage::Store& store, storage::TokenScope scope,
-                                          std::vector<std::string> users, std::string label, std::string& error);
+                                          std::vector<std::string> users, std::string label, storage::Status& status);
 
 }  // namespace d4gr::server

@@ -10,6 +10,7 @@
 #include <fstream>
 
 #include "d4gr/api/domain_json.hpp"
+#include "d4gr/storage/sha256.hpp"
 
 namespace d4gr::server {
 
@@ -52,11 +53,19 @@ std::optional<std::string> sync_directory(const fs::path& dir) {
   return std::nullopt;
 }
 
+domain_registry::version version_of(std::shared_ptr<const Domain> d) {
+  domain_registry::version v;
+  v.text = api::domain_to_json(*d).dump();
+  v.sha256 = storage::sha256_hex(v.text);
+  v.domain = std::move(d);
+  return v;
+}
+
 }  // namespace
 
 std::vector<std::string> domain_registry::load_all() {
   std::vector<std::string> errors;
-  std::map<std::string, std::shared_ptr<const Domain>> loaded;
+  std::map<std::string, version> loaded;
   std::error_code ec;
   if (!fs::is_directory(dir_, ec)) return {"domains directory \"" + dir_ + "\" does not exist"};
   std::vector<fs::path> files;
@@ -75,7 +84,7 @@ std::vector<std::string> domain_registry::load_all() {
       errors.push_back(f.string() + ": a second domain named \"" + d->name + "\"");
       continue;
     }
-    loaded[d->name] = d;
+    loaded[d->name] = version_of(d);
   }
   if (errors.empty()) {
     std::lock_guard lock(mutex_);
@@ -87,13 +96,34 @@ std::vector<std::string> domain_registry::load_all() {
 std::shared_ptr<const Domain> domain_registry::find(const std::string& name) const {
   std::lock_guard lock(mutex_);
   auto it = domains_.find(name);
-  return it == domains_.end() ? nullptr : it->second;
+  return it == domains_.end() ? nullptr : it->second.domain;
+}
+
+std::optional<domain_registry::version> domain_registry::current(const std::string& name) const {
+  std::lock_guard lock(mutex_);
+  auto it = domains_.find(name);
+  if (it == domains_.end()) return std::nullopt;
+  return it->second;
+}
+
+std::shared_ptr<const Domain> domain_registry::pinned(const std::string& sha256, const std::string& text) {
+  {
+    std::lock_guard lock(mutex_);
+    for (const auto& [name, v] : domains_)
+      if (v.sha256 == sha256) return v.domain;
+    if (auto it = pinned_.find(sha256); it != pinned_.end()) return it->second;
+  }
+  auto r = api::parse_domain_document(nlohmann::json::parse(text, nullptr, false));
+  auto* d = std::get_if<std::shared_ptr<const Domain>>(&r);
+  if (!d) return nullptr;
+  std::lock_guard lock(mutex_);
+  return pinned_.emplace(sha256, *d).first->second;
 }
 
 std::vector<std::shared_ptr<const Domain>> domain_registry::all() const {
   std::lock_guard lock(mutex_);
   std::vector<std::shared_ptr<const Domain>> out;
-  for (const auto& [k, v] : domains_) out.push_back(v);
+  for (const auto& [k, v] : domains_) out.push_back(v.domain);
   return out;
 }
 
@@ -135,7 +165,7 @@ std::optional<api::Problem> domain_registry::put(const std::string& name, const 
     return api::Problem{api::errc::storage_unavailable, "could not sync the domains directory: " + *err};
   std::lock_guard lock(mutex_);
   created = domains_.count(name) == 0;
-  domains_[name] = d;
+  domains_[name] = version_of(d);
   return std::nullopt;
 }
 

@@ -34,6 +34,19 @@ class domain_registry {
   std::shared_ptr<const Domain> find(const std::string& name) const;
   std::vector<std::shared_ptr<const Domain>> all() const;  // by name
 
+  // A domain as sessions pin it: its canonical text (domain_to_json, compact)
+  // and that text's SHA-256. A session stores the text once and keeps the
+  // hash, so it replays against exactly the document it started with.
+  struct version {
+    std::shared_ptr<const Domain> domain;
+    std::string sha256;
+    std::string text;
+  };
+  std::optional<version> current(const std::string& name) const;
+  // The domain of a pinned document: the loaded one when it is current, a
+  // cached one, or `text` parsed. nullptr when `text` does not load.
+  std::shared_ptr<const Domain> pinned(const std::string& sha256, const std::string& text);
+
   // Validates `document` fully and installs it under `name`. created = new name.
   // The problem (422 with every path) when it does not validate.
   std::optional<api::Problem> put(const std::string& name, const nlohmann::json& document, bool& created);
@@ -42,7 +55,8 @@ class domain_registry {
   std::string dir_;
   mutable std::mutex mutex_;
   std::mutex write_mutex_;  // one PUT writes at a time
-  std::map<std::string, std::shared_ptr<const Domain>> domains_;
+  std::map<std::string, version> domains_;
+  std::map<std::string, std::shared_ptr<const Domain>> pinned_;  // by sha256: older documents sessions still use
 };
 
 }  // namespace d4gr::server

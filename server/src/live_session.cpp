@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "store_status.hpp"
+
 namespace d4gr::server {
 
 using nlohmann::json;
@@ -351,10 +353,7 @@ void live_session::on_engine_done(std::shared_ptr<input> in, std::shared_ptr<out
     });
   });
   if (!st.ok()) {
-    api::Problem p{st.code() == storage::errc::stopped ? api::errc::shutting_down : api::errc::storage_busy,
-                   "the event log did not accept the input: " + st.to_string()};
-    p.retry_after = 1;
-    finish_input(*in, {std::move(p), {}});
+    finish_input(*in, {problem_of(st, "the event log"), {}});
     if (in->kind == input_kind::end) {
       busy_ = false;
       pump();
@@ -368,9 +367,7 @@ void live_session::on_durable(std::shared_ptr<input> in, std::shared_ptr<outcome
                               std::vector<std::shared_ptr<const std::string>> frames, storage::Status status) {
   if (!status.ok()) {
     ctx_.log.error("append failed", {{"session_id", record_.id}, {"status", status.to_string()}});
-    api::Problem p{status.code() == storage::errc::busy ? api::errc::storage_busy : api::errc::internal,
-                   "the event log failed: " + status.to_string()};
-    finish_input(*in, {std::move(p), {}});
+    finish_input(*in, {problem_of(status, "the event log"), {}});
     if (in->kind == input_kind::end) {
       busy_ = false;
       pump();

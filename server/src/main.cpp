@@ -77,9 +77,9 @@ int token_command(std::vector<std::string> args) {
       return std::fprintf(stderr, "d4gr-server: an admin token takes no --user\n"), 2;
     auto store = open_store(cfg);
     if (!store) return 1;
-    std::string err;
-    auto t = create_token(*store, *scope, users, labels.empty() ? std::string() : labels[0], err);
-    if (!t) return std::fprintf(stderr, "d4gr-server: %s\n", err.c_str()), 1;
+    storage::Status st;
+    auto t = create_token(*store, *scope, users, labels.empty() ? std::string() : labels[0], st);
+    if (!t) return std::fprintf(stderr, "d4gr-server: %s\n", st.to_string().c_str()), 1;
     std::fprintf(stderr, "created token %s (%s)\n", t->id.c_str(), scopes[0].c_str());
     std::printf("%s\n", t->secret.c_str());  // the only thing on stdout
     return 0;

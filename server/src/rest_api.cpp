@@ -9,6 +9,7 @@
 #include <ctime>
 
 #include "request_target.hpp"
+#include "store_status.hpp"
 
 #include "d4gr/api/domain_json.hpp"
 #include "d4gr/api/messages.hpp"
@@ -379,13 +380,21 @@ void rest_api::health(ctx& c) { c.reply(200, {{"status", "ok"}}); }
 void rest_api::ready(ctx& c) {
   if (!s_.session_ctx.accepting.load()) return c.fail({errc::shutting_down, "the server is shutting down"});
   if (!s_.ready.load()) return c.fail({errc::not_ready, "the server is still restoring sessions"});
+  const auto health = s_.store.health();
+  if (!health.writable) {
+    // Reads still work, but a server that cannot make inputs durable must not get them.
+    api::Problem p{errc::storage_unavailable, "the store cannot write: " + health.reason};
+    p.retry_after = 5;
+    return c.fail(p);
+  }
   const auto info = s_.store.info();
   c.reply(200, {{"status", "ready"},
                 {"sessions_open", s_.sessions.size()},
                 {"store", {{"schema_version", info.schema_version},
                            {"journal_mode", info.journal_mode},
                            {"synchronous", info.synchronous},
-                           {"foreign_keys", info.foreign_keys}}},
+                           {"foreign_keys", info.foreign_keys},
+                           {"writable", true}}},
                 {"domains", s_.domains.all().size()}});
 }
 
@@ -654,9 +663,9 @@ void rest_api::create_token(std::shared_ptr<ctx> c) {
     label = b["label"].get<std::string>();
   }
   net::post(s_.workers, [this, c, scope = *scope, users, label]() {
-    std::string err;
-    auto t = server::create_token(s_.store, scope, users, label, err);
-    if (!t) return c->fail({errc::internal, "could not store the token: " + err});
+    storage::Status st;
+    auto t = server::create_token(s_.store, scope, users, label, st);
+    if (!t) return c->fail(problem_of(st, "the token"));
     s_.log.info("token created", {{"token_id", t->id}, {"scope", storage::to_string(scope)}, {"request_id", c->req.request_id}});
     c->reply(201, {{"id", t->id}, {"token", t->secret}, {"scope", storage::to_string(scope)}, {"user_ids", users}, {"label", label}});
   });
@@ -678,7 +687,7 @@ void rest_api::revoke_token(ctx& c, const std::string& id) {
   using namespace std::chrono;
   auto st = s_.store.revoke_token(id, duration_cast<milliseconds>(system_clock::now().time_since_epoch()).count());
   if (st.code() == storage::errc::not_found) return c.fail({errc::not_found, "no token " + id});
-  if (!st.ok()) return c.fail({errc::internal, st.to_string()});
+  if (!st.ok()) return c.fail(problem_of(st, "the token"));
   c.reply(200, {{"id", id}, {"revoked", true}});
 }
 

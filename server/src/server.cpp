@@ -100,6 +100,9 @@ int run_server(const Config& config, logger& log) {
   const auto info = store.info();
   log.info("database open", {{"db", cfg.db}, {"schema_version", info.schema_version}, {"journal_mode", info.journal_mode},
                              {"synchronous", info.synchronous}});
+  if (const auto h = store.health(); !h.writable)
+    log.error("the database cannot be written: serving reads only, /readyz answers 503 until it can",
+              {{"db", cfg.db}, {"reason", h.reason}});
 
   // The domains.
   domain_registry domains(cfg.domains);
@@ -115,13 +118,13 @@ int run_server(const Config& config, logger& log) {
 
   // First start: an admin token, printed once on stdout (never logged).
   if (store.list_tokens().empty()) {
-    std::string err;
+    storage::Status err;
     if (auto t = create_token(store, storage::TokenScope::admin, {}, "bootstrap", err)) {
       std::printf("admin token (shown once): %s\n", t->secret.c_str());
       std::fflush(stdout);
       log.info("bootstrap admin token created", {{"token_id", t->id}});
     } else {
-      log.warn("could not create the bootstrap admin token", {{"error", err}});
+      log.warn("could not create the bootstrap admin token", {{"error", err.to_string()}});
     }
   }
 

@@ -5,6 +5,7 @@
 #include <thread>
 
 #include "auth.hpp"
+#include "store_status.hpp"
 
 namespace d4gr::server {
 
@@ -26,7 +27,15 @@ std::size_t session_manager::restore_all(int threads) {
   auto work = [&] {
     for (std::size_t i; (i = next++) < records.size();) {
       const auto& rec = records[i];
-      auto domain = domains_.find(rec.domain);
+      // The exact document the session started with; by name only for
+      // sessions older than pinned documents.
+      std::shared_ptr<const Domain> domain;
+      if (rec.domain_sha256) {
+        auto text = ctx_.store.get_domain_document(*rec.domain_sha256);
+        if (text) domain = domains_.pinned(*rec.domain_sha256, *text);
+      } else {
+        domain = domains_.find(rec.domain);
+      }
       if (!domain) {
         ctx_.log.error("cannot restore session: its domain is not loaded",
                        {{"session_id", rec.id}, {"domain", rec.domain}});
@@ -77,9 +86,10 @@ void session_manager::forget(const std::string& id) {
 
 api::Result<storage::SessionRecord> session_manager::create(const api::CreateSession& request,
                                                             const std::string& user_id) {
-  auto domain = domains_.find(request.domain);
-  if (!domain)
+  auto version = domains_.current(request.domain);
+  if (!version)
     return api::Problem{api::errc::unknown_domain, "no domain named \"" + request.domain + "\" is loaded", "/domain"};
+  const auto& domain = version->domain;
   storage::SessionRecord rec;
   rec.id = authenticator::new_id("ses_", 12);
   rec.user_id = user_id;
@@ -98,6 +108,7 @@ api::Result<storage::SessionRecord> session_manager::create(const api::CreateSes
   nlohmann::json config{{"policy", rec.policy}, {"seed_given", request.seed.has_value()}};
   if (rec.sensor_reliability) config["sensor_reliability"] = *rec.sensor_reliability;
   rec.config = config.dump();
+  rec.domain_sha256 = version->sha256;
 
   auto s = std::make_shared<live_session>(ctx_, net::make_strand(ioc_), rec, domain);
   if (auto err = s->restore({})) return api::Problem{api::errc::internal, "cannot start the engine: " + *err};
@@ -108,14 +119,14 @@ api::Result<storage::SessionRecord> session_manager::create(const api::CreateSes
                         "user \"" + user_id + "\" already has " + std::to_string(ctx_.limits.max_sessions_per_user) +
                             " open sessions; end one first",
                         "/user_id"};
-  if (auto st = ctx_.store.create_session(rec); !st.ok()) {
-    if (st.code() == storage::errc::busy) {
-      api::Problem p{api::errc::storage_busy, st.to_string()};
-      p.retry_after = 1;
-      return p;
-    }
-    return api::Problem{api::errc::internal, "could not store the session: " + st.to_string()};
+  if (!stored_documents_.count(version->sha256)) {
+    // Pin the document first: the session row refers to it.
+    if (auto st = ctx_.store.put_domain_document(version->domain->name, version->sha256, version->text, rec.created_at_ms);
+        !st.ok())
+      return problem_of(st, "the domain document");
+    stored_documents_.insert(version->sha256);
   }
+  if (auto st = ctx_.store.create_session(rec); !st.ok()) return problem_of(st, "the session");
   {
     std::lock_guard lock(mutex_);
     sessions_[rec.id] = s;

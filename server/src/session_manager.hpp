@@ -9,6 +9,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -43,6 +44,7 @@ class session_manager {
   domain_registry& domains_;
   mutable std::mutex mutex_;
   std::mutex create_mutex_;  // serialises the per-user limit check with the insert
+  std::set<std::string> stored_documents_;  // domain documents known to be in the store (under create_mutex_)
   std::map<std::string, std::shared_ptr<live_session>> sessions_;
 };
 

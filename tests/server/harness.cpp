@@ -98,7 +98,7 @@ std::string server_process::create_token(const std::string& scope, const std::ve
   return r.exit_code == 0 ? out : std::string();
 }
 
-bool server_process::start(const std::vector<std::string>& extra) {
+bool server_process::start(const std::vector<std::string>& extra, bool wait_ready) {
   const std::string port_file = dir_ + "/port";
   std::error_code ec;
   fs::remove(port_file, ec);
@@ -150,7 +150,7 @@ bool server_process::start(const std::vector<std::string>& extra) {
       [&] {
         try {
           http_client c(port_);
-          return c.get("/readyz", "").status == 200;
+          return c.get(wait_ready ? "/readyz" : "/healthz", "").status == 200;
         } catch (...) {
           return false;
         }

@@ -42,7 +42,8 @@ class server_process {
 
   // Starts `d4gr-server serve` with the test defaults plus `extra` flags and
   // waits until /readyz answers. Returns false (with the log) on failure.
-  bool start(const std::vector<std::string>& extra = {});
+  // With `wait_ready` false it waits for /healthz only (a server that is up but not ready).
+  bool start(const std::vector<std::string>& extra = {}, bool wait_ready = true);
   void kill_hard();             // SIGKILL, then reaps
   // SIGTERM; the exit code, or 99 when the server's log holds a sanitizer report.
   int terminate(std::chrono::seconds deadline = std::chrono::seconds(20));

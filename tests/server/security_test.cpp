@@ -15,6 +15,7 @@
 #include <set>
 #include <thread>
 
+#include "../storage/tmpfs.hpp"
 #include "harness.hpp"
 
 namespace d4gr::test {
@@ -490,6 +491,129 @@ TEST(SecurityInput, InvalidUtf8InATextFrameIsAProtocolCloseAndWritesNothing) {
   EXPECT_EQ(ws.close_code(), 1007);  // RFC 6455: invalid UTF-8 in a text frame
   EXPECT_EQ(c.get("/v1/sessions/" + id, tok).json_body().value("last_seq", -1), 0);
   EXPECT_EQ(c.get("/healthz", "").status, 200);
+  EXPECT_EQ(s.terminate(), 0) << s.log();
+}
+
+}  // namespace
+}  // namespace d4gr::test
+
+namespace d4gr::test {
+namespace {
+
+using storage::test::Tmpfs;
+
+TEST(SecurityStorage, ADiskFullIs503WithRetryAfterReadsGoOnAndWritesResume) {
+  Tmpfs disk(16 * 1024 * 1024);
+  if (!disk.mounted()) GTEST_SKIP() << disk.skip_reason();
+  server_process s;
+  s.set_db(disk.file("d4gr.db"));
+  const std::string tok = s.create_token("admin");
+  ASSERT_TRUE(s.start({"--events-per-second", "100000", "--events-burst", "100000"})) << s.log();
+  http_client c(s.port());
+  auto created = c.post("/v1/sessions", json{{"domain", "kitchen"}, {"policy", "htn"}, {"user_id", "u"}}, tok);
+  ASSERT_EQ(created.status, 201) << created.body;
+  const std::string id = created.json_body()["id"];
+  std::set<std::int64_t> acked;
+  auto post = [&](int k) {
+    auto r = c.post("/v1/sessions/" + id + "/events", json{{"readings", {{"faucet_1.state", k % 2 ? "on" : "off"}}}}, tok);
+    if (r.status == 200) acked.insert(r.json_body()["seq"].get<std::int64_t>());
+    return r;
+  };
+  for (int k = 0; k < 5; ++k) ASSERT_EQ(post(k).status, 200);
+  disk.fill("filler");
+  // Writes now fail as a fault of the store, never as a bug.
+  http_result refused;
+  for (int k = 0; k < 50 && refused.status != 503; ++k) refused = post(k);
+  ASSERT_EQ(refused.status, 503) << refused.body;
+  EXPECT_EQ(refused.json_body().value("code", ""), "storage_unavailable");
+  EXPECT_FALSE(refused.header("retry-after").empty());
+  EXPECT_EQ(c.get("/readyz", "").status, 503);
+  EXPECT_EQ(c.get("/v1/sessions/" + id + "/belief", tok).status, 200);
+  EXPECT_EQ(c.get("/v1/sessions/" + id + "/history", tok).status, 200);
+  EXPECT_EQ(c.get("/healthz", "").status, 200);
+  // Space returns: the store notices by itself, and writes go on.
+  std::filesystem::remove(disk.file("filler"));
+  EXPECT_TRUE(eventually([&] { return c.get("/readyz", "").status == 200; }, std::chrono::seconds(15))) << s.log();
+  ASSERT_EQ(post(1).status, 200);
+  // Every acknowledged event is in the log, before and after a restart.
+  auto logged = [&] {
+    std::set<std::int64_t> seqs;
+    const json page = c.get("/v1/sessions/" + id + "/history?limit=1000", tok).json_body();
+    for (const auto& e : page["events"]) seqs.insert(e["seq"].get<std::int64_t>());
+    return seqs;
+  };
+  const auto now_logged = logged();
+  for (auto seq : acked) EXPECT_TRUE(now_logged.count(seq)) << seq;
+  EXPECT_EQ(s.terminate(), 0) << s.log();
+  ASSERT_TRUE(s.start()) << s.log();
+  http_client c2(s.port());
+  std::set<std::int64_t> after;
+  const json page = c2.get("/v1/sessions/" + id + "/history?limit=1000", tok).json_body();
+  for (const auto& e : page["events"]) after.insert(e["seq"].get<std::int64_t>());
+  for (auto seq : acked) EXPECT_TRUE(after.count(seq)) << seq;
+  EXPECT_EQ(s.terminate(), 0) << s.log();
+}
+
+TEST(SecurityStorage, AReadOnlyDatabaseAtStartIsNotReadyAndSaysWhy) {
+  Tmpfs disk(16 * 1024 * 1024);
+  if (!disk.mounted()) GTEST_SKIP() << disk.skip_reason();
+  server_process s;
+  s.set_db(disk.file("d4gr.db"));
+  const std::string tok = s.create_token("admin");
+  ASSERT_TRUE(s.start()) << s.log();
+  std::string id;
+  {
+    http_client c(s.port());
+    id = c.post("/v1/sessions", json{{"domain", "kitchen"}, {"policy", "htn"}, {"user_id", "u"}}, tok).json_body()["id"];
+  }
+  ASSERT_EQ(s.terminate(), 0) << s.log();
+  ASSERT_EQ(disk.remount(true), "");
+  ASSERT_TRUE(s.start({}, /*wait_ready=*/false)) << s.log();
+  http_client c(s.port());
+  auto ready = c.get("/readyz", "");
+  EXPECT_EQ(ready.status, 503);
+  EXPECT_EQ(ready.json_body().value("code", ""), "storage_unavailable");
+  EXPECT_NE(s.log().find("the database cannot be written"), std::string::npos) << s.log();
+  EXPECT_EQ(c.get("/v1/sessions/" + id, tok).status, 200);  // reads go on
+  auto write = c.post("/v1/sessions/" + id + "/events", json{{"readings", {{"faucet_1.state", "on"}}}}, tok);
+  EXPECT_EQ(write.status, 503) << write.body;
+  EXPECT_EQ(s.terminate(), 0) << s.log();
+  disk.remount(false);
+}
+
+TEST(SecurityDomains, ASessionKeepsTheExactDomainItStartedWithAcrossARestart) {
+  server_process s;
+  const std::string tok = s.create_token("admin");
+  ASSERT_TRUE(s.start()) << s.log();
+  http_client c(s.port());
+  auto drive = [&](const std::string& id) {
+    for (const char* v : {"on", "off"})
+      EXPECT_EQ(c.post("/v1/sessions/" + id + "/events", json{{"readings", {{"faucet_1.state", v}}}}, tok).status, 200);
+    return c.get("/v1/sessions/" + id + "/belief", tok).json_body();
+  };
+  const std::string old_id =
+      c.post("/v1/sessions", json{{"domain", "kitchen"}, {"policy", "htn"}, {"user_id", "u"}, {"seed", 3}}, tok)
+          .json_body()["id"];
+  const json before = drive(old_id);
+  // Replace kitchen with a document whose sensors are far noisier.
+  json doc = c.get("/v1/domains/kitchen", tok).json_body();
+  doc["default_reliability"] = 0.6;
+  ASSERT_EQ(c.request("PUT", "/v1/domains/kitchen", doc.dump(), tok).status, 200);
+  EXPECT_EQ(s.terminate(), 0) << s.log();
+  ASSERT_TRUE(s.start()) << s.log();
+  http_client c2(s.port());
+  json after = c2.get("/v1/sessions/" + old_id + "/belief", tok).json_body();
+  EXPECT_EQ(after, before);
+  EXPECT_EQ(s.log().find("restored belief differs"), std::string::npos);
+  // A new session gets the new document, and it does change the belief.
+  const std::string new_id =
+      c2.post("/v1/sessions", json{{"domain", "kitchen"}, {"policy", "htn"}, {"user_id", "u"}, {"seed", 3}}, tok)
+          .json_body()["id"];
+  for (const char* v : {"on", "off"})
+    EXPECT_EQ(c2.post("/v1/sessions/" + new_id + "/events", json{{"readings", {{"faucet_1.state", v}}}}, tok).status, 200);
+  json fresh = c2.get("/v1/sessions/" + new_id + "/belief", tok).json_body();
+  fresh["session_id"] = old_id;
+  EXPECT_NE(fresh, before);
   EXPECT_EQ(s.terminate(), 0) << s.log();
 }
 
