@@ -205,3 +205,23 @@ test('after a replica restarts, its sessions still route to it and are restored'
   const page = await lb('GET', '/');
   assert.equal(page.status, existsSync(join(repo, 'web/dist/index.html')) ? 200 : 404);
 });
+
+// Paths a browser would never send, written raw (fetch normalises them):
+// nginx refuses the traversal shapes itself, and nothing outside the web
+// root comes back whichever layer answers.
+test('traversal paths are refused at nginx and never return a file', async () => {
+  const raw = (target) => new Promise((resolve, reject) => {
+    const sock = net.connect(nginxPort, '127.0.0.1', () => sock.end(`GET ${target} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n`));
+    let out = '';
+    sock.on('data', (d) => { out += d; });
+    sock.on('end', () => resolve(out));
+    sock.on('error', reject);
+  });
+  for (const target of ['//etc/passwd', '/%2Fetc%2Fpasswd', '/../etc/passwd', '/%2e%2e/etc/passwd', '/.%2e/x', '/a%00b', '/%5c..%5cx', '//proc/self/cwd/d4gr.db']) {
+    const res = await raw(target);
+    const status = Number(res.slice(9, 12));
+    assert.ok(status === 400 || status === 404, `${target} -> ${res.slice(0, 80)}`);
+    assert.ok(!res.includes('root:x:0:0'), target);
+    assert.ok(!res.includes('SQLite format 3'), target);
+  }
+});
