@@ -21,6 +21,13 @@ info:
     `code` (see `ProblemCode`), and, when one member is at fault, its JSON pointer in
     `field` (query parameters are named `?after`). A refused request changes nothing.
 
+    **Methods.** Every `GET` also answers `HEAD` (same status and headers, no body) and
+    every path answers `OPTIONS` (204 with `Allow`; with `--cors-origin` also the CORS
+    preflight headers). A request the server cannot parse as HTTP/1.1, or whose target
+    is not a clean origin-form path, is 400 `malformed_request`; over the connection
+    bound, 503 `too_many_connections`; a store that cannot write, 503
+    `storage_unavailable` with `Retry-After`.
+
     **The stream.** Every input and output of a session is appended to its dialogue
     log with a sequence number (`seq`, from 1) before it is acknowledged. The history
     endpoint pages through that log; the WebSocket (`/v1/sessions/{id}/ws`) streams it
@@ -124,8 +131,9 @@ paths:
                       journal_mode: {type: string}
                       synchronous: {type: [string, integer]}
                       foreign_keys: {type: [boolean, integer]}
+                      writable: {type: boolean, description: the store can make inputs durable}
         '503':
-          description: Restoring sessions after a start (`not_ready`) or shutting down (`shutting_down`).
+          description: Restoring sessions after a start (`not_ready`), shutting down (`shutting_down`), or the store cannot write (`storage_unavailable`, with the reason and `Retry-After`).
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
@@ -425,7 +433,7 @@ paths:
     parameters:
       - $ref: '#/components/parameters/SessionId'
       - {name: after, in: query, schema: {type: integer, minimum: 0}, description: replay the frames logged after this seq first}
-      - {name: access_token, in: query, schema: {type: string}, description: the bearer token, for clients that cannot set headers (never logged)}
+      - {name: access_token, in: query, schema: {type: string}, description: 'the bearer token, for clients that cannot set headers (never logged)'}
     get:
       tags: [stream]
       summary: The session's WebSocket (see x-websocket)
@@ -635,7 +643,8 @@ components:
              unknown_field, string_too_long, unknown_sensor, unknown_sensor_value, unknown_domain,
              invalid_domain, unknown_message_type, unauthorized, forbidden, not_found, session_not_found,
              domain_not_found, method_not_allowed, session_ended, too_many_sessions, body_too_large,
-             headers_too_large, rate_limited, internal, storage_busy, shutting_down, not_ready]
+             headers_too_large, rate_limited, internal, storage_busy, shutting_down, not_ready,
+             malformed_request, storage_unavailable, too_many_connections, precondition_failed]
 
     Problem:
       type: object

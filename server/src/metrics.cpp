@@ -5,6 +5,18 @@
 namespace d4gr::server {
 
 namespace {
+// Prometheus label value escaping: backslash, double quote and newline.
+std::string escape_label(const std::string& v) {
+  std::string out;
+  for (char c : v) {
+    if (c == '\\') out += "\\\\";
+    else if (c == '"') out += "\\\"";
+    else if (c == '\n') out += "\\n";
+    else out.push_back(c);
+  }
+  return out;
+}
+
 std::string fmt(double v) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.9g", v);
@@ -39,7 +51,7 @@ void metrics::count_request(const std::string& route, const std::string& method,
   ++requests_[{route, method, status}];
 }
 
-std::string metrics::render(const storage::WriterStats& store) const {
+std::string metrics::render(const storage::WriterStats& store, const storage::StoreHealth& health) const {
   std::string out;
   out.reserve(8192);
   out += "# HELP d4gr_http_requests_total HTTP requests by route template, method and status.\n";
@@ -47,7 +59,8 @@ std::string metrics::render(const storage::WriterStats& store) const {
   {
     std::lock_guard lock(mutex_);
     for (const auto& [k, v] : requests_)
-      out += "d4gr_http_requests_total{route=\"" + std::get<0>(k) + "\",method=\"" + std::get<1>(k) + "\",status=\"" +
+      out += "d4gr_http_requests_total{route=\"" + escape_label(std::get<0>(k)) + "\",method=\"" +
+             escape_label(std::get<1>(k)) + "\",status=\"" +
              std::to_string(std::get<2>(k)) + "\"} " + std::to_string(v) + "\n";
   }
   out += "# HELP d4gr_step_duration_seconds One session step: input received to durable reply.\n";
@@ -87,6 +100,12 @@ std::string metrics::render(const storage::WriterStats& store) const {
   gauge("d4gr_sqlite_events_committed_total", "Events made durable.", "counter", store.events_committed);
   gauge("d4gr_sqlite_requests_failed_total", "Append requests that failed.", "counter", store.requests_failed);
   gauge("d4gr_sqlite_rejected_busy_total", "Appends refused because the queue was full.", "counter", store.rejected_busy);
+  gauge("d4gr_sqlite_rejected_unavailable_total", "Appends refused because the store could not write.", "counter",
+        store.rejected_unavailable);
+  gauge("d4gr_store_writable", "1 while the store can write, 0 while it cannot (disk full, read-only).", "gauge",
+        health.writable ? 1 : 0);
+  gauge("d4gr_store_unwritable_transitions_total", "Times the store became unable to write.", "counter",
+        health.transitions);
   return out;
 }
 

@@ -9,6 +9,9 @@
 //   d4gr_rate_limited_total                          counter
 //   d4gr_sqlite_commit_seconds                       histogram (group commits, from the store)
 //   d4gr_sqlite_queue_depth, d4gr_sqlite_*_total     from the store's writer stats
+//   d4gr_store_writable, d4gr_store_unwritable_transitions_total   the store's health (disk full, read-only)
+// Label values are route templates and fixed words only; render escapes them
+// anyway, so no client string can ever shape a line.
 // Safe from any thread: counters and histograms are atomics; the labelled
 // request counter copies out under its lock.
 #pragma once
@@ -52,7 +55,7 @@ class metrics {
   std::atomic<std::uint64_t> rate_limited{0};
   std::atomic<std::int64_t> http_connections{0};
 
-  std::string render(const storage::WriterStats& store) const;
+  std::string render(const storage::WriterStats& store, const storage::StoreHealth& health) const;
 
  private:
   mutable std::mutex mutex_;

@@ -401,7 +401,7 @@ void rest_api::ready(ctx& c) {
 void rest_api::metrics_text(ctx& c) {
   http_response r;
   r.content_type = "text/plain; version=0.0.4; charset=utf-8";
-  r.body = s_.stats.render(s_.store.writer_stats());
+  r.body = s_.stats.render(s_.store.writer_stats(), s_.store.health());
   c.send(std::move(r));
 }
 

@@ -167,15 +167,24 @@ test('every documented operation has a call here, and every call is documented',
   assert.deepEqual(documented.sort(), Object.keys(happy).sort());
 });
 
+test('docs/openapi.yaml passes a standard OpenAPI 3.1 validator', async () => {
+  // @seriousme/openapi-schema-validator checks the document against the official
+  // OpenAPI 3.1 JSON Schema: what other tools (generators, gateways) will read.
+  const { pathToFileURL } = await import('node:url');
+  const mod = await import(pathToFileURL(requireWeb.resolve('@seriousme/openapi-schema-validator')).href);
+  const validator = new mod.Validator();
+  const result = await validator.validate(spec);
+  assert.equal(validator.version, '3.1');
+  assert.ok(result.valid, JSON.stringify(result.errors, null, 1));
+});
+
 test("every route the server has is documented", () => {
-  // The server's own route table (rest_api.cpp: route_of and the dispatch).
+  // The server's own route table (rest_api.cpp: rest_api::routes(), one label per resource).
   const src = readFileSync(join(repo, 'server/src/rest_api.cpp'), 'utf8');
-  const routeOf = src.slice(src.indexOf('std::string rest_api::route_of'), src.indexOf('void rest_api::handle'));
-  const templates = new Set([...routeOf.matchAll(/"(\/[a-z0-9/{}_-]*)"/g)].map((m) => m[1]).filter((r) => r !== '/' && !r.endsWith('/')));
-  for (const m of routeOf.matchAll(/seg\[0\] == "([a-z]+)"/g)) templates.add('/' + m[1]);
-  const subs = [...src.matchAll(/what == "([a-z-]+)"/g)].map((m) => m[1]);
-  assert.ok(subs.length >= 6, 'found the session sub-resources in rest_api.cpp');
-  for (const s of subs) templates.add('/v1/sessions/{id}/' + s);
+  const table = src.slice(src.indexOf('rest_api::routes() {'), src.indexOf('rest_api::match('));
+  // A label follows its pattern ("}, ") or stands on its own line.
+  const templates = new Set([...table.matchAll(/(?:\},\s*|^\s*)"(\/[a-z0-9/{}_-]*)",/gm)].map((m) => m[1]));
+  assert.ok([...templates].some((t) => t.startsWith('/v1/sessions/{id}/')), 'found the session sub-resources in rest_api.cpp');
   const docPaths = Object.keys(spec.paths).map((p) => p.replace(/\{[a-z]+\}/g, '{x}'));
   for (const t of templates) {
     if (t === '/v1') continue;
@@ -225,7 +234,7 @@ test('undocumented methods: 405 with Allow naming exactly the documented ones', 
     for (const m of METHODS.map((x) => x.toUpperCase()).filter((x) => !allowed.includes(x))) {
       const r = await srv.api(m, concrete, admin, ['POST', 'PUT', 'PATCH'].includes(m) ? {} : undefined);
       assert.equal(r.status, 405, `${m} ${path}: ${r.text}`);
-      const allow = (r.headers.get('allow') || '').split(',').map((s) => s.trim()).filter((s) => s !== 'HEAD');
+      const allow = (r.headers.get('allow') || '').split(',').map((s) => s.trim()).filter((s) => s !== 'HEAD' && s !== 'OPTIONS');
       assert.deepEqual(allow.sort(), allowed.sort(), `${m} ${path}: Allow`);
       const documented = resolve(spec.components.responses.MethodNotAllowed);
       assert.deepEqual(validate(documented.content['application/problem+json'].schema, r.json, '', { strict: true }), []);
