@@ -11,7 +11,7 @@ packages=(
   ca-certificates curl
 )
 if [ "${D4GR_WITH_BROWSER:-0}" = "1" ]; then
-  packages+=(chromium nginx)
+  packages+=(chromium nginx prometheus)   # prometheus: promtool checks /metrics in the tests
   command -v npm >/dev/null || packages+=(nodejs npm)
 fi
 missing=()

@@ -279,6 +279,11 @@ TEST_F(SecurityTest, MetricsStayValidAndBoundedUnderOddPaths) {
   }
   const std::string text = c.get("/metrics", "").body;
   EXPECT_EQ(text.find("injected_metric"), std::string::npos);
+  // Prometheus's own linter (Debian's prometheus package; tools/install-deps.sh installs it for tests).
+  const std::string file = srv->dir() + "/metrics.txt";
+  std::ofstream(file) << text;
+  ASSERT_TRUE(fs::exists("/usr/bin/promtool")) << "promtool is missing: D4GR_WITH_BROWSER=1 tools/install-deps.sh";
+  EXPECT_EQ(run_command({"/bin/sh", "-c", "promtool check metrics < " + file}).exit_code, 0) << text;
   const auto after = prometheus_series(text);
   std::size_t added = 0;
   for (const auto& s : after) added += before.count(s) ? 0 : 1;
