@@ -20,3 +20,12 @@ endif()
 
 # The research CLI's argument errors exit with code 2.
 add_test(NAME eval_cli_errors COMMAND ${PROJECT_SOURCE_DIR}/tests/tools/eval_cli_test.sh $<TARGET_FILE:d4gr-eval>)
+
+# The paper preset replays the research code's 86 HTN traces step by step
+# (tests/engine/traces, translated by tools/translate_traces.py).
+find_package(Python3 COMPONENTS Interpreter)
+if(Python3_Interpreter_FOUND)
+  add_test(NAME paper_trace_replay
+           COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/tools/replay_traces.py $<TARGET_FILE:d4gr-eval>
+                   ${PROJECT_SOURCE_DIR}/tests/engine/traces)
+endif()

@@ -720,7 +720,7 @@ json conditions_json(const Domain& d, const std::vector<Condition>& conditions) 
 ScenarioLoad build_scenario(const json& doc, const Domain& domain) {
   Reader r;
   Scenario sc;
-  if (!r.object(doc, "", {"format", "version", "domain", "case", "title", "category", "goals", "notes", "steps"}))
+  if (!r.object(doc, "", {"format", "version", "domain", "case", "title", "category", "goals", "notes", "initial_readings", "steps"}))
     return LoadError{r.problems};
   if (auto f = r.string(doc, "", "format", true); f && *f != "d4gr-scenario")
     r.fail("/format", "must be \"d4gr-scenario\", not " + in_quotes(*f));
@@ -762,6 +762,33 @@ ScenarioLoad build_scenario(const json& doc, const Domain& domain) {
     }
     return out;
   };
+  // A sensor id that names an attribute with a sensor, or nullopt (and a problem).
+  auto sensor = [&](const std::string& path, const std::string& id) -> std::optional<AttributeId> {
+    auto a = domain.find_attribute(id);
+    if (!a) r.fail(path, "unknown sensor " + in_quotes(id));
+    else if (!domain.attributes[static_cast<std::size_t>(*a)].has_sensor) r.fail(path, in_quotes(id) + " has no sensor");
+    else return a;
+    return std::nullopt;
+  };
+  if (const json* init = r.member(doc, "", "initial_readings", false)) {
+    if (!init->is_object()) {
+      r.fail("/initial_readings", "must be an object of sensor id to value, not " + type_name(*init));
+    } else {
+      for (const auto& item : init->items()) {
+        const std::string path = member_path("/initial_readings", item.key());
+        const auto a = sensor(path, item.key());
+        if (!a) continue;
+        const auto& attr = domain.attributes[static_cast<std::size_t>(*a)];
+        if (!item.value().is_string()) {
+          r.fail(path, "must be a value name, not " + type_name(item.value()));
+        } else if (auto v = attr.find_value(item.value().get<std::string>())) {
+          sc.initial_readings.push_back({*a, *v});
+        } else {
+          r.fail(path, in_quotes(item.key()) + " has no value " + in_quotes(item.value().get<std::string>()));
+        }
+      }
+    }
+  }
   sc.goals = goal_list(doc, "", true);
   if (doc.contains("goals") && doc["goals"].is_array() && doc["goals"].empty())
     r.fail("/goals", "a scenario needs at least one true goal");
@@ -771,7 +798,7 @@ ScenarioLoad build_scenario(const json& doc, const Domain& domain) {
       const json& sj = (*steps)[t];
       const std::string path = index_path("/steps", t);
       ScenarioStep st;
-      if (r.object(sj, path, {"step", "wrong", "goals", "next"})) {
+      if (r.object(sj, path, {"step", "wrong", "goals", "next", "missed"})) {
         if (auto s = r.string(sj, path, "step", true)) {
           if (auto id = domain.find_step(*s)) st.step = *id;
           else r.fail(path + "/step", "unknown step " + in_quotes(*s));
@@ -789,6 +816,20 @@ ScenarioLoad build_scenario(const json& doc, const Domain& domain) {
             else if (std::find(st.next.begin(), st.next.end(), *id) != st.next.end())
               r.fail(npath, "step " + in_quotes((*next)[k]) + " is listed twice");
             else st.next.push_back(*id);
+          }
+        }
+        // Missed updates must be effects of the step: nothing else is reported anyway.
+        if (auto missed = r.strings(sj, path, "missed", false)) {
+          for (std::size_t k = 0; k < missed->size(); ++k) {
+            const std::string mpath = index_path(path + "/missed", k);
+            const auto a = sensor(mpath, (*missed)[k]);
+            if (!a) continue;
+            if (!domain.steps[static_cast<std::size_t>(st.step)].effect_on(*a))
+              r.fail(mpath, "step " + in_quotes(domain.steps[static_cast<std::size_t>(st.step)].name) + " has no effect on " +
+                                in_quotes((*missed)[k]));
+            else if (std::find(st.missed.begin(), st.missed.end(), *a) != st.missed.end())
+              r.fail(mpath, "sensor " + in_quotes((*missed)[k]) + " is listed twice");
+            else st.missed.push_back(*a);
           }
         }
       }
@@ -952,11 +993,25 @@ json scenario_to_json(const Scenario& sc, const Domain& d) {
     json next = json::array();
     for (auto s : st.next) next.push_back(d.steps[static_cast<std::size_t>(s)].name);
     sj["next"] = std::move(next);
+    if (!st.missed.empty()) {
+      json missed = json::array();
+      for (auto a : st.missed) missed.push_back(d.attributes[static_cast<std::size_t>(a)].id);
+      sj["missed"] = std::move(missed);
+    }
     steps.push_back(std::move(sj));
   }
-  return {{"format", "d4gr-scenario"}, {"version", 1},          {"domain", sc.domain},
-          {"case", sc.case_number},    {"title", sc.title},     {"category", std::string(to_string(sc.category))},
-          {"goals", goal_names(sc.goals)}, {"steps", std::move(steps)}};
+  json doc = {{"format", "d4gr-scenario"}, {"version", 1},          {"domain", sc.domain},
+              {"case", sc.case_number},    {"title", sc.title},     {"category", std::string(to_string(sc.category))},
+              {"goals", goal_names(sc.goals)}, {"steps", std::move(steps)}};
+  if (!sc.initial_readings.empty()) {
+    json init = json::object();
+    for (const auto& ir : sc.initial_readings) {
+      const auto& attr = d.attributes[static_cast<std::size_t>(ir.attribute)];
+      init[attr.id] = attr.values[static_cast<std::size_t>(ir.value)];
+    }
+    doc["initial_readings"] = std::move(init);
+  }
+  return doc;
 }
 
 std::vector<Scenario> load_scenario_dir(const std::string& dir, const Domain& domain) {

@@ -43,6 +43,15 @@ CaseResult evaluate_case(const std::shared_ptr<const Domain>& domain, const Scen
   out.trials = settings.trials;
   out.steps = static_cast<int>(scenario.steps.size());
 
+  // A scenario's first sensor readings replace the domain's (a recorded run).
+  std::shared_ptr<const Domain> world_domain = domain;
+  if (!scenario.initial_readings.empty()) {
+    auto copy = std::make_shared<Domain>(*domain);
+    for (const auto& ir : scenario.initial_readings)
+      copy->attributes[static_cast<std::size_t>(ir.attribute)].initial_reading = ir.value;
+    world_domain = std::move(copy);
+  }
+
   long goal_scored = 0, goal_correct = 0, plan_scored = 0, plan_correct = 0, questions = 0, steps = 0;
   double reward_total = 0.0, time_total = 0.0;
   for (int trial = 1; trial <= settings.trials; ++trial) {
@@ -50,12 +59,13 @@ CaseResult evaluate_case(const std::shared_ptr<const Domain>& domain, const Scen
     SessionConfig config = settings.session;
     config.policy = policy;
     config.sensor_reliability = reliability;
-    Session session(domain, config, seed);
-    World world(domain, reliability, seed ^ 0x5bd1e995ULL);
+    Session session(world_domain, config, seed);
+    World world(world_domain, reliability, seed ^ 0x5bd1e995ULL, settings.noise);
     Rng person(seed ^ 0xc2b2ae35ULL);
     double discount = 1.0, trial_reward = 0.0;
+    int t = 0;
     for (const auto& truth : scenario.steps) {
-      const auto readings = world.execute(truth.step);
+      const auto readings = world.execute(truth.step, truth.missed);
       std::size_t watched = 0;
       for (const auto& e : domain->steps[static_cast<std::size_t>(truth.step)].effect)
         if (domain->attributes[static_cast<std::size_t>(e.attribute)].has_sensor) ++watched;
@@ -63,9 +73,11 @@ CaseResult evaluate_case(const std::shared_ptr<const Domain>& domain, const Scen
                           readings.size() >= watched};
       const double start = clock();
       const StepOutcome step = session.observe(readings, std::nullopt, oracle);
+      std::optional<Answer> answered;
       if (step.decision.kind == DecisionKind::ask && step.decision.question) {
         ++questions;
-        session.answer(simulated_answer(step.decision.question->step, truth.step, settings.answer_error_rate, person));
+        answered = simulated_answer(step.decision.question->step, truth.step, settings.answer_error_rate, person);
+        session.answer(*answered);
         if (session.open_question())  // an unclear answer re-asks; the simulated person never is unclear
           session.answer(simulated_answer(session.open_question()->step, truth.step, settings.answer_error_rate, person));
       }
@@ -82,6 +94,11 @@ CaseResult evaluate_case(const std::shared_ptr<const Domain>& domain, const Scen
       }
       ++plan_scored;
       if (truth.next.empty() || contains(truth.next, predicted_next(session.belief()))) ++plan_correct;
+      if (settings.on_step)
+        settings.on_step(TraceStep{trial, t, truth.step, readings, summary.goal_probability,
+                                   summary.next_step_probability, step.inference.other_happen, summary.explanation_count,
+                                   summary.wrong_step_handled, summary.restarted, step.decision, answered});
+      ++t;
     }
     reward_total += trial_reward;
   }

@@ -402,6 +402,7 @@ std::vector<Recognizer::BuiltNet> Recognizer::build_bottom_up(StepId s) const {
       if (d.is_step(top)) continue;
       const MethodId m = d.method_of_task(top);
       if (!d.methods[idx(m)].goal) continue;
+      if (config_.start_goals_only && !contains(d.methods[idx(m)].start_steps, s)) continue;
       out.push_back({goal_index(m), std::make_shared<const TaskNet>(finish_net(m, std::move(tree), weight, {s}))});
       continue;
     }
@@ -617,7 +618,7 @@ void Recognizer::repair_wrong_step(const StepInference& inf) {
         const NodeIndex n = tree.find(s);
         if (n != no_node && tree.node(n).complete) queue.push_back(n);
       }
-      bool changed = !queue.empty();
+      const bool changed = config_.repair_incomplete_nodes || !queue.empty();
       while (!queue.empty()) {
         const NodeIndex n = queue.front();
         queue.pop_front();

@@ -4,11 +4,15 @@
 //             --reliability 0.8,0.9,0.95,0.99 --trials N --seed S [--case K]
 //             [--format table|csv|json] [--out DIR] [--plot DIR]
 //             [--simulations N] [--sweep-simulations 6,50,200,1000]
+//             [--preset default|paper|wang2017] [--noise random|scripted|none]
+//             [--scenario FILE] [--trace FILE]
 //
 // The same seed gives byte-identical output except for the runtime columns.
-// Exit codes: 0 ok, 2 bad arguments (unknown domain, case or policy, or a
-// reliability outside (0.5, 1]).
+// Exit codes: 0 ok, 2 bad arguments (unknown domain, case or policy, a
+// reliability outside (0.5, 1], a count that is not a positive integer, a
+// malformed domain or scenario file).
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -22,6 +26,7 @@
 #include "d4gr/api/domain_json.hpp"
 #include "d4gr/evaluation.hpp"
 #include "report.hpp"
+#include "trace.hpp"
 
 #ifndef D4GR_DEFAULT_DOMAINS
 #define D4GR_DEFAULT_DOMAINS "domains"
@@ -32,12 +37,21 @@ namespace {
 using namespace d4gr;
 namespace fs = std::filesystem;
 
+constexpr const char* usage_text =
+    "usage: d4gr-eval --domain kitchen|blocks --policy htn,d4gr,always_ask,greedy\n"
+    "                 --reliability 0.8,0.9,0.95,0.99 --trials N --seed S [--case K]\n"
+    "                 [--format table|csv|json] [--out DIR] [--plot DIR] [--domains DIR]\n"
+    "                 [--simulations N] [--sweep-simulations 6,50,200,1000]\n"
+    "                 [--preset default|paper|wang2017] [--noise random|scripted|none]\n"
+    "                 [--scenario FILE] [--trace FILE]\n"
+    "  --preset    recognition settings (default: default; paper reproduces the research code)\n"
+    "  --noise     random: each effect reported with probability r (default); scripted: every\n"
+    "              effect except the scenario's `missed` sensors; none: every effect\n"
+    "  --scenario  run this scenario file instead of the domain's scenarios (one domain)\n"
+    "  --trace     write one JSON line per (trial, step) to FILE\n";
+
 [[noreturn]] void usage_error(const std::string& message) {
-  std::cerr << "d4gr-eval: " << message << "\n"
-            << "usage: d4gr-eval --domain kitchen|blocks --policy htn,d4gr,always_ask,greedy\n"
-            << "                 --reliability 0.8,0.9,0.95,0.99 --trials N --seed S [--case K]\n"
-            << "                 [--format table|csv|json] [--out DIR] [--plot DIR] [--domains DIR]\n"
-            << "                 [--simulations N] [--sweep-simulations 6,50,200,1000]\n";
+  std::cerr << "d4gr-eval: " << message << "\n" << usage_text;
   std::exit(2);
 }
 
@@ -61,6 +75,14 @@ double parse_number(const std::string& s, const std::string& flag) {
   }
 }
 
+// A whole number in [low, high] (counts, case numbers): "1e10", "-3", "2.5" are errors.
+int parse_count(const std::string& s, const std::string& flag, int low, int high) {
+  const double v = parse_number(s, flag);
+  if (!std::isfinite(v) || v != std::floor(v) || v < low || v > high)
+    usage_error(flag + " must be an integer from " + std::to_string(low) + " to " + std::to_string(high) + ", not " + s);
+  return static_cast<int>(v);
+}
+
 struct Options {
   std::vector<std::string> domains{"kitchen"};
   std::vector<PolicyKind> policies{PolicyKind::htn};
@@ -73,6 +95,9 @@ struct Options {
   fs::path domain_dir = D4GR_DEFAULT_DOMAINS;
   std::optional<int> simulations;
   std::vector<int> sweep;
+  std::string preset = "default";
+  NoiseMode noise = NoiseMode::random;
+  std::optional<fs::path> scenario_file, trace_file;
 };
 
 Options parse(int argc, char** argv) {
@@ -100,9 +125,7 @@ Options parse(int argc, char** argv) {
         o.reliabilities.push_back(v);
       }
     } else if (flag == "--trials") {
-      const double t = parse_number(value(), flag);
-      if (t < 1 || t != static_cast<int>(t)) usage_error("--trials must be a positive integer");
-      o.trials = static_cast<int>(t);
+      o.trials = parse_count(value(), flag, 1, 1000000);
     } else if (flag == "--seed") {
       const std::string s = value();
       try {
@@ -113,22 +136,33 @@ Options parse(int argc, char** argv) {
         usage_error("--seed expects a non-negative integer");
       }
     } else if (flag == "--case") {
-      const double c = parse_number(value(), flag);
-      o.case_number = static_cast<int>(c);
+      o.case_number = parse_count(value(), flag, 1, 1000000);
     } else if (flag == "--format") {
       o.format = value();
       if (o.format != "table" && o.format != "csv" && o.format != "json") usage_error("unknown format \"" + o.format + "\"");
     } else if (flag == "--out") o.out_dir = value();
     else if (flag == "--plot") o.plot_dir = value();
     else if (flag == "--domains") o.domain_dir = value();
-    else if (flag == "--simulations") o.simulations = static_cast<int>(parse_number(value(), flag));
+    else if (flag == "--simulations") o.simulations = parse_count(value(), flag, 1, 1000000);
     else if (flag == "--sweep-simulations") {
-      for (const auto& s : split(value())) o.sweep.push_back(static_cast<int>(parse_number(s, flag)));
-    } else if (flag == "--help" || flag == "-h") {
-      std::cout << "see the header of tools/eval/main.cpp or README.md\n";
+      for (const auto& s : split(value())) o.sweep.push_back(parse_count(s, flag, 1, 1000000));
+      if (o.sweep.empty()) usage_error("--sweep-simulations needs at least one count");
+    } else if (flag == "--preset") {
+      o.preset = value();
+      if (!RecognitionConfig::preset(o.preset)) usage_error("unknown preset \"" + o.preset + "\" (known: default, paper, wang2017)");
+    } else if (flag == "--noise") {
+      const std::string n = value();
+      const auto mode = noise_mode_from_string(n);
+      if (!mode) usage_error("unknown noise \"" + n + "\" (known: random, scripted, none)");
+      o.noise = *mode;
+    } else if (flag == "--scenario") o.scenario_file = value();
+    else if (flag == "--trace") o.trace_file = value();
+    else if (flag == "--help" || flag == "-h") {
+      std::cout << usage_text;
       std::exit(0);
     } else usage_error("unknown option " + flag);
   }
+  if (o.scenario_file && o.domains.size() != 1) usage_error("--scenario needs exactly one --domain");
   if (o.domains.empty() || o.policies.empty() || o.reliabilities.empty()) usage_error("empty list");
   return o;
 }
@@ -148,7 +182,21 @@ LoadedDomain load(const Options& o, const std::string& name) {
   }
   LoadedDomain out;
   out.domain = std::get<std::shared_ptr<const Domain>>(loaded);
-  out.scenarios = api::load_scenario_dir((o.domain_dir / "scenarios" / name).string(), *out.domain);
+  if (o.scenario_file) {
+    auto sc = api::load_scenario_file(o.scenario_file->string(), *out.domain);
+    if (auto* err = std::get_if<api::LoadError>(&sc)) {
+      std::cerr << "d4gr-eval: " << o.scenario_file->string() << ": " << err->summary() << "\n";
+      std::exit(2);
+    }
+    out.scenarios.push_back(std::get<Scenario>(std::move(sc)));
+  } else {
+    try {
+      out.scenarios = api::load_scenario_dir((o.domain_dir / "scenarios" / name).string(), *out.domain);
+    } catch (const std::exception& e) {
+      std::cerr << "d4gr-eval: " << e.what() << "\n";
+      std::exit(2);
+    }
+  }
   if (o.case_number) {
     std::vector<Scenario> one;
     for (auto& s : out.scenarios)
@@ -175,6 +223,23 @@ int main(int argc, char** argv) {
   settings.trials = o.trials;
   settings.seed = o.seed;
   if (o.simulations) settings.session.planner.simulations = *o.simulations;
+  settings.session.recognition = *RecognitionConfig::preset(o.preset);
+  settings.noise = o.noise;
+  std::ofstream trace;
+  if (o.trace_file) {
+    trace.open(*o.trace_file);
+    if (!trace) {
+      std::cerr << "d4gr-eval: cannot write " << o.trace_file->string() << "\n";
+      return 2;
+    }
+  }
+  auto run = [&](const LoadedDomain& d, const Scenario& sc, PolicyKind policy, double r, EvalSettings s) {
+    if (trace.is_open()) {
+      const eval::TraceContext context{d.domain.get(), sc.case_number, policy, r};
+      s.on_step = [&trace, context](const TraceStep& step) { trace << eval::trace_line(context, step) << "\n"; };
+    }
+    return evaluate_case(d.domain, sc, policy, r, s, clock);
+  };
 
   if (!o.sweep.empty()) {
     std::vector<eval::SweepRow> rows;
@@ -184,7 +249,7 @@ int main(int argc, char** argv) {
           EvalSettings s = settings;
           s.session.planner.simulations = sims;
           std::vector<CaseResult> results;
-          for (const auto& sc : d.scenarios) results.push_back(evaluate_case(d.domain, sc, PolicyKind::d4gr, r, s, clock));
+          for (const auto& sc : d.scenarios) results.push_back(run(d, sc, PolicyKind::d4gr, r, s));
           rows.push_back(eval::summarise_sweep(d.domain->name, r, sims, results));
         }
     std::cout << eval::sweep_table(rows);
@@ -195,7 +260,7 @@ int main(int argc, char** argv) {
   for (const auto& d : domains)
     for (auto policy : o.policies)
       for (double r : o.reliabilities)
-        for (const auto& sc : d.scenarios) results.push_back(evaluate_case(d.domain, sc, policy, r, settings, clock));
+        for (const auto& sc : d.scenarios) results.push_back(run(d, sc, policy, r, settings));
 
   const eval::RunInfo info{o.seed, o.trials, settings.session.planner.simulations, settings.session.planner.max_depth};
   std::string text;

@@ -12,6 +12,7 @@
 #pragma once
 
 #include <optional>
+#include <string_view>
 
 namespace d4gr {
 
@@ -33,10 +34,24 @@ struct RecognitionConfig {
   double bad_sensor_below = 0.5;        // reliability below this: a bad sensor
   bool ignore_half_reliability = false; // W: 0.5 marks a missing sensor, never bad
   double likelihood_fallback = 0.001;   // LR when H + N = 0 (the delete trigger in F)
+  // Bottom-up trees from a step s reach only goals that list s among their
+  // start_steps: the research code climbs each step's declared parents, which
+  // is this rule on its data (pick_up_blockT starts ROTE, not TONE mid-word).
+  bool start_goals_only = true;
+  // §2.13 step 3: a net is recomputed (and proposes its repair map) whenever
+  // any of its steps is affected, also when the affected node is already
+  // incomplete. false: only nets where a complete node was undone.
+  bool repair_incomplete_nodes = true;
   int max_explanations = 0;             // keep only the most probable K after a step (0: all);
                                         // the planner caps its simulated beliefs with it
 
   static RecognitionConfig paper() { return {}; }
+  // The default: the paper's recognizer with the fixes measured in
+  // docs/engine.md (calibrated wrong-step test, recovery from missed updates).
+  static RecognitionConfig standard() {
+    RecognitionConfig c;
+    return c;
+  }
   static RecognitionConfig wang2017() {
     RecognitionConfig c;
     c.wrong_step_threshold = 0.75;
@@ -46,6 +61,13 @@ struct RecognitionConfig {
     c.bad_sensor_below = 0.8;
     c.ignore_half_reliability = true;
     return c;
+  }
+  // By name: "default" (standard()), "paper", "wang2017"; nullopt if unknown.
+  static std::optional<RecognitionConfig> preset(std::string_view name) {
+    if (name == "default") return standard();
+    if (name == "paper") return paper();
+    if (name == "wang2017") return wang2017();
+    return std::nullopt;
   }
 };
 

@@ -17,11 +17,13 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "d4gr/scenario.hpp"
 #include "d4gr/session.hpp"
+#include "d4gr/simulator.hpp"
 
 namespace d4gr {
 
@@ -40,12 +42,30 @@ struct CaseResult {
   double runtime_ms_per_step = 0.0;
 };
 
+// One (trial, step) of a run, as the recognizer saw it: for --trace.
+struct TraceStep {
+  int trial = 0;
+  int t = 0;                               // 0-based step index in the scenario
+  StepId step = 0;                         // the true step
+  std::vector<SensorReading> readings;     // what the sensors reported
+  std::vector<double> goals;               // indexed like Domain::goals, not normalised
+  std::vector<double> next;                // indexed by StepId
+  double other_happen = 0.0;
+  std::size_t explanations = 0;
+  bool wrong_step = false;                 // the wrong-step path ran
+  bool restarted = false;                  // no explanation survived
+  Decision decision;                       // dialogue policies: wait / ask / inform
+  std::optional<Answer> answer;            // the simulated person's answer to the question
+};
+
 struct EvalSettings {
   SessionConfig session;            // policy is overridden per run
   int trials = 20;
   std::uint64_t seed = 1;
   double answer_error_rate = 0.0;   // the simulated person's mistakes when answering
   double discount = 0.95;           // for the cumulative reward
+  NoiseMode noise = NoiseMode::random;  // scripted: the scenario's `missed` lists
+  std::function<void(const TraceStep&)> on_step;  // called after every scored step, if set
 };
 
 // Milliseconds from some fixed origin; passed in so the engine reads no clock.

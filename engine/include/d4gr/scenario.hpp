@@ -26,6 +26,13 @@ struct ScenarioStep {
   bool wrong = false;               // a mistake: outside the person's plan
   std::vector<MethodId> goals;      // acceptable top-1 goals; empty = not scored
   std::vector<StepId> next;         // acceptable next-step predictions; empty = any
+  std::vector<AttributeId> missed;  // sensors whose update of this step is not reported (scripted noise)
+};
+
+// A sensor's first reading, when it differs from the domain's.
+struct InitialReading {
+  AttributeId attribute = 0;
+  ValueId value = 0;
 };
 
 struct Scenario {
@@ -35,6 +42,7 @@ struct Scenario {
   Category category = Category::single_goal_correct_steps;
   std::vector<MethodId> goals;  // true goals in the order pursued
   std::vector<ScenarioStep> steps;
+  std::vector<InitialReading> initial_readings;  // e.g. the research code's faucet sensor reads "on" at first
 };
 
 }  // namespace d4gr

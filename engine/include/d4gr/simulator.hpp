@@ -3,10 +3,15 @@
 // Noise is a missed update: each effect's sensor reports the new value with
 // its reliability r and otherwise keeps its previous reading and reports
 // nothing. Sensors of attributes a step does not touch never change.
+// NoiseMode::scripted replays given misses instead (a recorded run), none
+// reports every effect.
 #pragma once
 
 #include <cstdint>
 #include <memory>
+#include <optional>
+#include <span>
+#include <string_view>
 #include <vector>
 
 #include "d4gr/dialogue.hpp"
@@ -16,12 +21,22 @@
 
 namespace d4gr {
 
+enum class NoiseMode {
+  random,    // each effect missed with probability 1 - r (the paper's simulator)
+  scripted,  // exactly the listed sensors miss their update
+  none,      // every effect is reported
+};
+std::string_view to_string(NoiseMode m);
+std::optional<NoiseMode> noise_mode_from_string(std::string_view s);
+
 class World {
  public:
-  World(std::shared_ptr<const Domain> domain, double reliability, std::uint64_t seed);
+  World(std::shared_ptr<const Domain> domain, double reliability, std::uint64_t seed,
+        NoiseMode noise = NoiseMode::random);
 
   // Executes `step` on the real state; returns the readings the sensors report.
-  std::vector<SensorReading> execute(StepId step);
+  // `missed` is used by NoiseMode::scripted only.
+  std::vector<SensorReading> execute(StepId step, std::span<const AttributeId> missed = {});
 
   ValueId value(AttributeId a) const { return state_[static_cast<std::size_t>(a)]; }
   ValueId reading(AttributeId a) const { return readings_[static_cast<std::size_t>(a)]; }
@@ -30,6 +45,7 @@ class World {
  private:
   std::shared_ptr<const Domain> domain_;
   double reliability_;
+  NoiseMode noise_;
   Rng rng_;
   std::vector<ValueId> state_;
   std::vector<ValueId> readings_;
