@@ -178,6 +178,15 @@ double Recognizer::likelihood_ratio(StepId s) const {
   const double cs = config_.cond_satisfy, cn = config_.cond_not_satisfy;
   const double happen = cs * h + cn * (o - h);
   const double not_happen = cs * n + cn * (o - n);
+  if (config_.likelihood_odds) {
+    // p(readings | s) / p(readings | not s): the readings on attributes s does
+    // not touch have the same likelihood under every candidate, so this is the
+    // candidate's share of the full likelihood. H / (H + N) caps it at 1 and
+    // lets a step that ignores a reported change look nearly as good as the
+    // step that made it when r is not near 1.
+    if (not_happen > 0.0) return happen / not_happen;
+    return happen > 0.0 ? 1e12 : config_.likelihood_fallback;
+  }
   const double total = happen + not_happen;
   if (!(total > 0.0)) return config_.likelihood_fallback;
   return happen / total;
@@ -234,9 +243,45 @@ StepInference Recognizer::reinfer(std::vector<SensorReading> notification) const
   }
   if (!(best_pending > 0.0)) out.most_expected = out.highest_prior;
   out.other_happen = 1.0 - explained;
+  if (config_.likelihood_odds) {
+    // otherHappen keeps its research definition (for traces and the threshold test).
+    double research = 0.0;
+    for (std::size_t i = 0; i < out.candidates.size(); ++i) {
+      const double odds = out.likelihood_ratio[i];
+      research += out.prior[i] * (odds >= 1e12 ? 1.0 : odds / (1.0 + odds));
+    }
+    out.other_happen = 1.0 - research;
+  }
   if (config_.normalise_posterior && explained > 0.0)
     for (auto& p : out.posterior) p /= explained;
-  out.wrong_step_suspected = out.other_happen > config_.wrong_step_threshold;
+  if (config_.wrong_step_test == WrongStepTest::threshold) {
+    out.wrong_step_suspected = out.other_happen > config_.wrong_step_threshold;
+  } else {
+    // Sensors miss updates but do not invent them: a reported value that no
+    // candidate step produces is evidence of a step outside the explanations,
+    // whatever the reliability. A step with a missed update is still explained.
+    // A candidate explains a reading only if the belief lets it apply (a
+    // repeated step reports a value its precondition rules out).
+    std::vector<bool> can_apply(out.candidates.size(), false);
+    for (std::size_t i = 0; i < out.candidates.size(); ++i) {
+      double p = 1.0;
+      for (const auto& c : d.steps[idx(out.candidates[i])].precondition) {
+        double q = 0.0;
+        for (auto v : c.allowed) q += belief(c.attribute, v);
+        p *= q;
+      }
+      can_apply[i] = p >= config_.explained_precondition;
+    }
+    out.wrong_step_suspected = out.candidates.empty();
+    for (const auto& r : out.notification) {
+      bool explained = false;
+      for (std::size_t i = 0; i < out.candidates.size() && !explained; ++i) {
+        const Effect* e = d.steps[idx(out.candidates[i])].effect_on(r.attribute);
+        explained = can_apply[i] && e && e->value == r.value;
+      }
+      if (!explained) out.wrong_step_suspected = true;
+    }
+  }
   return out;
 }
 

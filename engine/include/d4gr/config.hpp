@@ -21,8 +21,15 @@ enum class Initialisation {
   uniform,     // every distinct start step alike (P)
 };
 
+enum class WrongStepTest {
+  threshold,           // otherHappen above wrong_step_threshold (the research code)
+  unexplained_reading, // some reported reading is no effect of any candidate step
+};
+
 struct RecognitionConfig {
+  WrongStepTest wrong_step_test = WrongStepTest::threshold;
   double wrong_step_threshold = 0.76;   // otherHappen above this: a wrong step
+  double explained_precondition = 0.1;  // unexplained_reading: belief a candidate's precondition must reach
   double delete_trigger = 0.001;        // explanations at or below are pruned
   double nothing_probability = 1e-5;    // epsilon of "nothing happened" in the world update
   double cond_satisfy = 1.0;            // transition probability when a step applies
@@ -33,6 +40,7 @@ struct RecognitionConfig {
   std::optional<double> repair_threshold;  // W applies a repair only above 0.7
   double bad_sensor_below = 0.5;        // reliability below this: a bad sensor
   bool ignore_half_reliability = false; // W: 0.5 marks a missing sensor, never bad
+  bool likelihood_odds = false;         // step likelihood H / N instead of H / (H + N) (§2.5)
   double likelihood_fallback = 0.001;   // LR when H + N = 0 (the delete trigger in F)
   // Bottom-up trees from a step s reach only goals that list s among their
   // start_steps: the research code climbs each step's declared parents, which
@@ -50,6 +58,8 @@ struct RecognitionConfig {
   // docs/engine.md (calibrated wrong-step test, recovery from missed updates).
   static RecognitionConfig standard() {
     RecognitionConfig c;
+    c.wrong_step_test = WrongStepTest::unexplained_reading;
+    c.likelihood_odds = true;
     return c;
   }
   static RecognitionConfig wang2017() {
