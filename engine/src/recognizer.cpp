@@ -272,14 +272,19 @@ StepInference Recognizer::reinfer(std::vector<SensorReading> notification) const
       }
       can_apply[i] = p >= config_.explained_precondition;
     }
+    // ... and only with a fair share of the prior: a reading that only an
+    // unlikely explanation expects is better explained as a mistake in the
+    // likely one.
+    double prior_total = 0.0;
+    for (double p : out.prior) prior_total += p;
     out.wrong_step_suspected = out.candidates.empty();
     for (const auto& r : out.notification) {
-      bool explained = false;
-      for (std::size_t i = 0; i < out.candidates.size() && !explained; ++i) {
+      double share = 0.0;
+      for (std::size_t i = 0; i < out.candidates.size(); ++i) {
         const Effect* e = d.steps[idx(out.candidates[i])].effect_on(r.attribute);
-        explained = can_apply[i] && e && e->value == r.value;
+        if (can_apply[i] && e && e->value == r.value) share += out.prior[i];
       }
-      if (!explained) out.wrong_step_suspected = true;
+      if (!(share > 0.0) || share < config_.explained_share * prior_total) out.wrong_step_suspected = true;
     }
   }
   return out;
@@ -726,6 +731,12 @@ void Recognizer::repair_wrong_step(const StepInference& inf) {
       const double s = std::clamp(mass > 0.0 ? score[k] / mass : 0.0, 0.0, 1.0);
       if (config_.repair_threshold && !(s > *config_.repair_threshold)) continue;
       double* m = marginals_.data() + d.value_offset[a];
+      if (config_.repair_mixes_belief) {
+        // The explanations that propose nothing for this attribute keep their
+        // belief: a repair by an unlikely explanation moves it a little.
+        for (std::size_t w = 0; w < n; ++w) m[w] = (w == v ? s : 0.0) + (1.0 - s) * m[w];
+        continue;
+      }
       double others = 0.0;
       for (std::size_t w = 0; w < n; ++w)
         if (w != v) others += m[w];

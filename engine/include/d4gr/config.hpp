@@ -29,7 +29,8 @@ enum class WrongStepTest {
 struct RecognitionConfig {
   WrongStepTest wrong_step_test = WrongStepTest::threshold;
   double wrong_step_threshold = 0.76;   // otherHappen above this: a wrong step
-  double explained_precondition = 0.1;  // unexplained_reading: belief a candidate's precondition must reach
+  double explained_share = 0.05;        // unexplained_reading: prior share the producing candidates must reach
+  double explained_precondition = 0.01; // unexplained_reading: belief a candidate's precondition must reach
   double delete_trigger = 0.001;        // explanations at or below are pruned
   double nothing_probability = 1e-5;    // epsilon of "nothing happened" in the world update
   double cond_satisfy = 1.0;            // transition probability when a step applies
@@ -50,6 +51,9 @@ struct RecognitionConfig {
   // any of its steps is affected, also when the affected node is already
   // incomplete. false: only nets where a complete node was undone.
   bool repair_incomplete_nodes = true;
+  // §2.13 step 6 sets the belief to {value: score, other: 1 - score}; true:
+  // mix score * value with (1 - score) * the current belief instead.
+  bool repair_mixes_belief = false;
   int max_explanations = 0;             // keep only the most probable K after a step (0: all);
                                         // the planner caps its simulated beliefs with it
 
@@ -60,6 +64,7 @@ struct RecognitionConfig {
     RecognitionConfig c;
     c.wrong_step_test = WrongStepTest::unexplained_reading;
     c.likelihood_odds = true;
+    c.repair_mixes_belief = true;
     return c;
   }
   static RecognitionConfig wang2017() {
