@@ -205,12 +205,19 @@ StepInference Recognizer::reinfer(std::vector<SensorReading> notification) const
   std::vector<double> pending(d.steps.size(), 0.0);
   std::vector<bool> candidate(d.steps.size(), false);
   // §2.4: pending-set mass plus a chance for every unstarted goal to begin.
+  // Nothing reported (every update missed): no evidence that a new goal began,
+  // so only the explanations' pending steps may have happened.
+  bool any_pending = false;
+  for (const auto& e : explanations_) any_pending = any_pending || !e.pending.empty();
+  const bool silent = config_.silent_step_continues && out.notification.empty() && any_pending &&
+                      !(explanations_.size() == 1 && explanations_.front().forest.empty());
   for (const auto& e : explanations_) {
     for (const auto& p : e.pending) {
       prior[idx(p.step)] += p.weight;
       pending[idx(p.step)] += p.weight;
       candidate[idx(p.step)] = true;
     }
+    if (silent) continue;
     for (std::size_t g = 0; g < d.goals.size(); ++g) {
       if (e.ongoing & (std::uint64_t{1} << g)) continue;
       const auto& starts = d.methods[idx(d.goals[g])].start_steps;

@@ -54,6 +54,9 @@ struct RecognitionConfig {
   // §2.13 step 6 sets the belief to {value: score, other: 1 - score}; true:
   // mix score * value with (1 - score) * the current belief instead.
   bool repair_mixes_belief = false;
+  // A step with no reading at all continues the explanations' pending steps
+  // and starts no goal (§2.4 without the start-step term).
+  bool silent_step_continues = false;
   int max_explanations = 0;             // keep only the most probable K after a step (0: all);
                                         // the planner caps its simulated beliefs with it
 
@@ -65,6 +68,7 @@ struct RecognitionConfig {
     c.wrong_step_test = WrongStepTest::unexplained_reading;
     c.likelihood_odds = true;
     c.repair_mixes_belief = true;
+    c.silent_step_continues = true;
     return c;
   }
   static RecognitionConfig wang2017() {
