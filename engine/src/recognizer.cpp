@@ -532,6 +532,18 @@ void Recognizer::expand(const StepInference& inf) {
     }
   }
 
+  // The step may have been a mistake outside every explanation: keep each old
+  // explanation as it was, with the mistake probability, so a goal wrongly
+  // started (or continued) here can lose to the explanations that ignore it.
+  if (config_.mistake_probability > 0.0)
+    for (std::size_t x = 0; x < old_count; ++x) {
+      const double prob = explanations_[x].probability * config_.mistake_probability;
+      if (!(prob > dt)) continue;
+      Explanation e = explanations_[x];
+      e.probability = prob;
+      next.push_back(std::move(e));
+    }
+
   update_world_belief(inf);
 
   // Part 2 (§2.9), on the updated belief: continue ongoing goals.

@@ -57,6 +57,9 @@ struct RecognitionConfig {
   // A step with no reading at all continues the explanations' pending steps
   // and starts no goal (§2.4 without the start-step term).
   bool silent_step_continues = false;
+  // Normal expansion also keeps every explanation unexpanded with this weight
+  // (the step was a mistake). 0: the research code's all-or-nothing choice.
+  double mistake_probability = 0.0;
   int max_explanations = 0;             // keep only the most probable K after a step (0: all);
                                         // the planner caps its simulated beliefs with it
 
@@ -69,6 +72,7 @@ struct RecognitionConfig {
     c.likelihood_odds = true;
     c.repair_mixes_belief = true;
     c.silent_step_continues = true;
+    c.mistake_probability = 0.05;
     return c;
   }
   static RecognitionConfig wang2017() {
