@@ -489,6 +489,7 @@ void Recognizer::expand(const StepInference& inf) {
   const double dt = config_.delete_trigger;
 
   // Part 1 (§2.7), on the belief before the world update: start new goals.
+  std::vector<bool> started_goal(old_count, false);  // part 1 began a goal from this explanation
   std::vector<std::vector<BuiltNet>> built(d.steps.size());
   std::vector<bool> built_done(d.steps.size(), false);
   for (std::size_t x = 0; x < old_count; ++x) {
@@ -513,6 +514,7 @@ void Recognizer::expand(const StepInference& inf) {
         used |= bit;
         const double prob = p * b.net->expand_probability * old.probability;
         if (!(prob > dt)) continue;
+        started_goal[x] = true;
         Explanation e;
         e.probability = prob;
         e.ongoing = old.ongoing;
@@ -532,11 +534,13 @@ void Recognizer::expand(const StepInference& inf) {
     }
   }
 
-  // The step may have been a mistake outside every explanation: keep each old
-  // explanation as it was, with the mistake probability, so a goal wrongly
-  // started (or continued) here can lose to the explanations that ignore it.
+  // A step that starts a goal may instead have been a mistake (a repeated
+  // step): keep each such old explanation as it was, with the mistake
+  // probability, so a goal wrongly started here can lose to the explanations
+  // that ignore it as later steps fail to continue it.
   if (config_.mistake_probability > 0.0)
     for (std::size_t x = 0; x < old_count; ++x) {
+      if (!started_goal[x] || explanations_[x].forest.empty()) continue;
       const double prob = explanations_[x].probability * config_.mistake_probability;
       if (!(prob > dt)) continue;
       Explanation e = explanations_[x];
