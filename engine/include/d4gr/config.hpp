@@ -29,7 +29,7 @@ enum class WrongStepTest {
 struct RecognitionConfig {
   WrongStepTest wrong_step_test = WrongStepTest::threshold;
   double wrong_step_threshold = 0.76;   // otherHappen above this: a wrong step
-  double explained_share = 0.05;        // unexplained_reading: prior share the producing candidates must reach
+  double explained_share = 0.1;        // unexplained_reading: prior share the producing candidates must reach
   double explained_precondition = 0.01; // unexplained_reading: belief a candidate's precondition must reach
   double delete_trigger = 0.001;        // explanations at or below are pruned
   double nothing_probability = 1e-5;    // epsilon of "nothing happened" in the world update
@@ -72,7 +72,7 @@ struct RecognitionConfig {
     c.likelihood_odds = true;
     c.repair_mixes_belief = true;
     c.silent_step_continues = true;
-    c.mistake_probability = 0.05;
+    c.mistake_probability = 0.1;
     return c;
   }
   static RecognitionConfig wang2017() {
