@@ -68,6 +68,9 @@ TEST(Policies, D4grAsksAboutAStepWhoseSensorsMissedAndWaitsWhenAllIsWell) {
   const auto d = load_domain("kitchen");
   auto config = with_policy(PolicyKind::d4gr);
   config.planner.simulations = 400;
+  // The paper's recognizer calls a step with no reading a wrong step (the
+  // default preset continues the pending steps instead).
+  config.recognition = RecognitionConfig::paper();
   Session s(d, config, 3);
   EXPECT_EQ(s.observe(effects_of(*d, "turn_on_faucet_1")).decision.kind, DecisionKind::wait);
   // use_soap happens but its only sensor misses the update: nothing explains the step.

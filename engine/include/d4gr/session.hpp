@@ -39,7 +39,7 @@ std::optional<PolicyKind> policy_from_string(std::string_view s);
 
 struct SessionConfig {
   PolicyKind policy = PolicyKind::d4gr;
-  RecognitionConfig recognition = RecognitionConfig::paper();
+  RecognitionConfig recognition = RecognitionConfig::standard();
   AnswerModel answer_model = AnswerModel::paper();
   PlannerConfig planner;
   RewardTable reward;
