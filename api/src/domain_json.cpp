@@ -798,10 +798,15 @@ ScenarioLoad build_scenario(const json& doc, const Domain& domain) {
       const json& sj = (*steps)[t];
       const std::string path = index_path("/steps", t);
       ScenarioStep st;
+      bool step_known = false;
       if (r.object(sj, path, {"step", "wrong", "goals", "next", "missed"})) {
         if (auto s = r.string(sj, path, "step", true)) {
-          if (auto id = domain.find_step(*s)) st.step = *id;
-          else r.fail(path + "/step", "unknown step " + in_quotes(*s));
+          if (auto id = domain.find_step(*s)) {
+            st.step = *id;
+            step_known = true;
+          } else {
+            r.fail(path + "/step", "unknown step " + in_quotes(*s));
+          }
         }
         if (const json* w = r.member(sj, path, "wrong", false)) {
           if (!w->is_boolean()) r.fail(path + "/wrong", "must be true or false, not " + type_name(*w));
@@ -823,7 +828,7 @@ ScenarioLoad build_scenario(const json& doc, const Domain& domain) {
           for (std::size_t k = 0; k < missed->size(); ++k) {
             const std::string mpath = index_path(path + "/missed", k);
             const auto a = sensor(mpath, (*missed)[k]);
-            if (!a) continue;
+            if (!a || !step_known) continue;
             if (!domain.steps[static_cast<std::size_t>(st.step)].effect_on(*a))
               r.fail(mpath, "step " + in_quotes(domain.steps[static_cast<std::size_t>(st.step)].name) + " has no effect on " +
                                 in_quotes((*missed)[k]));

@@ -689,3 +689,54 @@ TEST(ScenarioErrors, DirectoryRules) {
 
 }  // namespace
 }  // namespace d4gr::api
+
+namespace d4gr::api {
+namespace {
+
+// Recorded runs: sensor updates a step missed, and first readings that differ
+// from the domain's (issue 10).
+TEST(ScenarioNoise, MissedAndInitialReadingsLoadAndRoundTrip) {
+  auto d = load_shipped("kitchen");
+  ASSERT_TRUE(d);
+  auto doc = json::parse(R"({"format": "d4gr-scenario", "version": 1, "domain": "kitchen", "case": 3,
+      "category": "single_goal_correct_steps", "goals": ["wash_hand"],
+      "initial_readings": {"faucet_1.state": "on"},
+      "steps": [{"step": "turn_on_faucet_1", "missed": ["faucet_1.state"]}, {"step": "rinse_hand", "missed": ["hand_1.dirty", "hand_1.dry"]}]})");
+  auto r = parse_scenario(doc.dump(), *d);
+  ASSERT_TRUE(std::holds_alternative<Scenario>(r)) << std::get<LoadError>(r).summary();
+  const auto& sc = std::get<Scenario>(r);
+  ASSERT_EQ(sc.initial_readings.size(), 1u);
+  EXPECT_EQ(sc.initial_readings[0].attribute, *d->find_attribute("faucet_1.state"));
+  EXPECT_EQ(sc.initial_readings[0].value, *d->attributes[static_cast<std::size_t>(*d->find_attribute("faucet_1.state"))].find_value("on"));
+  EXPECT_EQ(sc.steps[0].missed, std::vector<AttributeId>{*d->find_attribute("faucet_1.state")});
+  EXPECT_EQ(sc.steps[1].missed.size(), 2u);
+  auto again = parse_scenario(scenario_to_json(sc, *d).dump(), *d);
+  ASSERT_TRUE(std::holds_alternative<Scenario>(again));
+  EXPECT_EQ(std::get<Scenario>(again).steps[1].missed, sc.steps[1].missed);
+  EXPECT_EQ(std::get<Scenario>(again).initial_readings.size(), 1u);
+}
+
+TEST(ScenarioNoise, ProblemsHavePaths) {
+  auto d = load_shipped("kitchen");
+  ASSERT_TRUE(d);
+  auto doc = json::parse(R"({"format": "d4gr-scenario", "version": 1, "domain": "kitchen", "case": 3,
+      "category": "single_goal_correct_steps", "goals": ["wash_hand"],
+      "initial_readings": {"faucet_1.colour": "red", "faucet_1.state": "dripping", "hand_1.dry": true},
+      "steps": [{"step": "turn_on_faucet_1", "missed": ["hand_1.dry", "nothing.here"]},
+                {"step": "rinse_hand", "missed": ["hand_1.dirty", "hand_1.dirty"]},
+                {"step": "fly", "missed": ["hand_1.dirty"]}, {"step": "use_soap", "missed": "hand_1.soapy"}]})");
+  auto r = parse_scenario(doc.dump(), *d);
+  ASSERT_TRUE(std::holds_alternative<LoadError>(r));
+  const auto& p = std::get<LoadError>(r).problems;
+  EXPECT_TRUE(has_problem(p, "/initial_readings/faucet_1.colour", "unknown sensor"));
+  EXPECT_TRUE(has_problem(p, "/initial_readings/faucet_1.state", "no value \"dripping\""));
+  EXPECT_TRUE(has_problem(p, "/initial_readings/hand_1.dry", "value name"));
+  EXPECT_TRUE(has_problem(p, "/steps/0/missed/0", "has no effect on"));
+  EXPECT_TRUE(has_problem(p, "/steps/0/missed/1", "unknown sensor"));
+  EXPECT_TRUE(has_problem(p, "/steps/1/missed/1", "listed twice"));
+  EXPECT_TRUE(has_problem(p, "/steps/3/missed", "array"));
+  for (const auto& q : p) EXPECT_NE(q.path, "/steps/2/missed/0") << q.message;  // the step itself is the problem
+}
+
+}  // namespace
+}  // namespace d4gr::api

@@ -130,6 +130,8 @@ Options parse(int argc, char** argv) {
       const std::string s = value();
       try {
         std::size_t used = 0;
+        // stoull accepts "-1" (and wraps it): only digits are a seed.
+        if (s.empty() || s.find_first_not_of("0123456789") != std::string::npos) throw std::invalid_argument(s);
         o.seed = std::stoull(s, &used);
         if (used != s.size()) throw std::invalid_argument(s);
       } catch (const std::exception&) {
