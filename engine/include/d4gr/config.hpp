@@ -72,7 +72,7 @@ struct RecognitionConfig {
     c.likelihood_odds = true;
     c.repair_mixes_belief = true;
     c.silent_step_continues = true;
-    c.mistake_probability = 0.1;
+    c.mistake_probability = 0.02;
     return c;
   }
   static RecognitionConfig wang2017() {
