@@ -1,13 +1,17 @@
 // Every constant of the recognition engine, in one value. Named presets:
+//   standard() - the default ("default"): the paper's recognizer with the
+//                rules of docs/engine.md that make it independent of the
+//                reliability setting and robust to missed sensor updates.
 //   paper()    - the settings of the D4GR paper's code (lineage F/B of
 //                algorithm.md): threshold 0.76, normalised step posterior,
-//                belief update weighted by the posterior. The default.
+//                belief update weighted by the posterior. It reproduces the
+//                research code's per-step outputs (tests/engine/traces).
 //   wang2017() - Wang & Hoey 2017 (lineage W): threshold 0.75, unnormalised
 //                posterior, belief update weighted by the prior, repairs only
 //                above a 0.7 score, sensors below 0.8 reported as bad.
-// Defects of the research code that the port fixes unconditionally (no switch,
-// they do not change the published numbers): the part-1 indexing bug (B1),
-// shared task networks under repair (B4), division by zero with nothing
+// Defects of the research code that the port fixes unconditionally (no
+// switch): the part-1 indexing bug (B1), shared task networks under repair
+// (B4; the reference traces copy them too), division by zero with nothing
 // pending (B10), process exit on a bad sensor (B9, reported instead).
 #pragma once
 
@@ -23,7 +27,7 @@ enum class Initialisation {
 
 enum class WrongStepTest {
   threshold,           // otherHappen above wrong_step_threshold (the research code)
-  unexplained_reading, // some reported reading is no effect of any candidate step
+  unexplained_reading, // a reported value that no likely, applicable candidate step produces
 };
 
 struct RecognitionConfig {
@@ -57,8 +61,9 @@ struct RecognitionConfig {
   // A step with no reading at all continues the explanations' pending steps
   // and starts no goal (§2.4 without the start-step term).
   bool silent_step_continues = false;
-  // Normal expansion also keeps every explanation unexpanded with this weight
-  // (the step was a mistake). 0: the research code's all-or-nothing choice.
+  // When a step starts a goal in an explanation, that explanation is also kept
+  // unexpanded with this weight (the step was a mistake, e.g. repeated).
+  // 0: the research code's all-or-nothing choice.
   double mistake_probability = 0.0;
   int max_explanations = 0;             // keep only the most probable K after a step (0: all);
                                         // the planner caps its simulated beliefs with it
