@@ -127,8 +127,11 @@ std::span<const double> Recognizer::marginal(AttributeId a) const {
 }
 
 double Recognizer::observation_likelihood(AttributeId a, ValueId x) const {
-  const double r = reliability_[idx(a)];
+  double r = reliability_[idx(a)];
   if (r < 0.0) return 1.0;  // no sensor: uninformative
+  // No sensor is perfect: a missed update of a "reliability 1" sensor must not
+  // make the true step impossible.
+  r = std::min(r, 1.0 - config_.sensor_miss_floor);
   const auto n = domain_->attributes[idx(a)].values.size();
   if (readings_[idx(a)] == x) return r;
   return n > 1 ? (1.0 - r) / static_cast<double>(n - 1) : 0.0;

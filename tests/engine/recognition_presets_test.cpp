@@ -88,8 +88,8 @@ TEST(DefaultPreset, UnderNoiseAtLeastAsAccurateAsThePaper) {
   }
 }
 
-// Kitchen, r = 0.9: every case, every effect with a nominal sensor (the ones
-// that can miss) of every step, missed alone.
+// Kitchen, r = 0.9: every case, every sensed effect of every step, missed
+// alone (also the sensors the domain calls perfect).
 struct MissResult {
   int variants = 0, last_right = 0;
   long labelled = 0, labelled_right = 0;
@@ -106,7 +106,7 @@ MissResult single_misses(const RecognitionConfig& preset) {
     for (std::size_t t = 0; t < base.steps.size(); ++t)
       for (const auto& e : d.steps[static_cast<std::size_t>(base.steps[t].step)].effect) {
         const auto& attr = d.attributes[static_cast<std::size_t>(e.attribute)];
-        if (!attr.has_sensor || !attr.nominal_sensor) continue;
+        if (!attr.has_sensor) continue;
         Scenario sc = base;
         sc.steps[t].missed = {e.attribute};
         auto s = settings(preset, NoiseMode::scripted, 1);

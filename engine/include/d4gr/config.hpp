@@ -65,6 +65,9 @@ struct RecognitionConfig {
   // unexpanded with this weight (the step was a mistake, e.g. repeated).
   // 0: the research code's all-or-nothing choice.
   double mistake_probability = 0.0;
+  // Likelihoods treat every sensor as missing at least this often (0: a
+  // reliability of 1 is taken at its word, as in the research code).
+  double sensor_miss_floor = 0.0;
   int max_explanations = 0;             // keep only the most probable K after a step (0: all);
                                         // the planner caps its simulated beliefs with it
 
@@ -78,6 +81,7 @@ struct RecognitionConfig {
     c.repair_mixes_belief = true;
     c.silent_step_continues = true;
     c.mistake_probability = 0.02;
+    c.sensor_miss_floor = 1e-3;
     return c;
   }
   static RecognitionConfig wang2017() {

@@ -37,7 +37,7 @@ struct StepInference {
   std::vector<double> likelihood_ratio;     // per candidate (§2.5)
   std::vector<double> posterior;            // per candidate (§2.6)
   double other_happen = 0.0;                // 1 - sum prior * LR
-  bool wrong_step_suspected = false;        // other_happen > threshold
+  bool wrong_step_suspected = false;        // by RecognitionConfig::wrong_step_test
   StepId highest_prior = 0;                 // argmax of the prior (research code: highest_action_PS)
   StepId most_expected = 0;                 // argmax of the pending mass (else of the prior): what the belief expected
   double posterior_of(StepId s) const;
