@@ -127,8 +127,11 @@ std::span<const double> Recognizer::marginal(AttributeId a) const {
 }
 
 double Recognizer::observation_likelihood(AttributeId a, ValueId x) const {
-  const double r = reliability_[idx(a)];
+  double r = reliability_[idx(a)];
   if (r < 0.0) return 1.0;  // no sensor: uninformative
+  // No sensor is perfect: a missed update of a "reliability 1" sensor must not
+  // make the true step impossible.
+  r = std::min(r, 1.0 - config_.sensor_miss_floor);
   const auto n = domain_->attributes[idx(a)].values.size();
   if (readings_[idx(a)] == x) return r;
   return n > 1 ? (1.0 - r) / static_cast<double>(n - 1) : 0.0;
@@ -178,6 +181,15 @@ double Recognizer::likelihood_ratio(StepId s) const {
   const double cs = config_.cond_satisfy, cn = config_.cond_not_satisfy;
   const double happen = cs * h + cn * (o - h);
   const double not_happen = cs * n + cn * (o - n);
+  if (config_.likelihood_odds) {
+    // p(readings | s) / p(readings | not s): the readings on attributes s does
+    // not touch have the same likelihood under every candidate, so this is the
+    // candidate's share of the full likelihood. H / (H + N) caps it at 1 and
+    // lets a step that ignores a reported change look nearly as good as the
+    // step that made it when r is not near 1.
+    if (not_happen > 0.0) return happen / not_happen;
+    return happen > 0.0 ? 1e12 : config_.likelihood_fallback;
+  }
   const double total = happen + not_happen;
   if (!(total > 0.0)) return config_.likelihood_fallback;
   return happen / total;
@@ -196,12 +208,19 @@ StepInference Recognizer::reinfer(std::vector<SensorReading> notification) const
   std::vector<double> pending(d.steps.size(), 0.0);
   std::vector<bool> candidate(d.steps.size(), false);
   // §2.4: pending-set mass plus a chance for every unstarted goal to begin.
+  // Nothing reported (every update missed): no evidence that a new goal began,
+  // so only the explanations' pending steps may have happened.
+  bool any_pending = false;
+  for (const auto& e : explanations_) any_pending = any_pending || !e.pending.empty();
+  const bool silent = config_.silent_step_continues && out.notification.empty() && any_pending &&
+                      !(explanations_.size() == 1 && explanations_.front().forest.empty());
   for (const auto& e : explanations_) {
     for (const auto& p : e.pending) {
       prior[idx(p.step)] += p.weight;
       pending[idx(p.step)] += p.weight;
       candidate[idx(p.step)] = true;
     }
+    if (silent) continue;
     for (std::size_t g = 0; g < d.goals.size(); ++g) {
       if (e.ongoing & (std::uint64_t{1} << g)) continue;
       const auto& starts = d.methods[idx(d.goals[g])].start_steps;
@@ -234,9 +253,50 @@ StepInference Recognizer::reinfer(std::vector<SensorReading> notification) const
   }
   if (!(best_pending > 0.0)) out.most_expected = out.highest_prior;
   out.other_happen = 1.0 - explained;
+  if (config_.likelihood_odds) {
+    // otherHappen keeps its research definition (for traces and the threshold test).
+    double research = 0.0;
+    for (std::size_t i = 0; i < out.candidates.size(); ++i) {
+      const double odds = out.likelihood_ratio[i];
+      research += out.prior[i] * (odds >= 1e12 ? 1.0 : odds / (1.0 + odds));
+    }
+    out.other_happen = 1.0 - research;
+  }
   if (config_.normalise_posterior && explained > 0.0)
     for (auto& p : out.posterior) p /= explained;
-  out.wrong_step_suspected = out.other_happen > config_.wrong_step_threshold;
+  if (config_.wrong_step_test == WrongStepTest::threshold) {
+    out.wrong_step_suspected = out.other_happen > config_.wrong_step_threshold;
+  } else {
+    // Sensors miss updates but do not invent them: a reported value that no
+    // candidate step produces is evidence of a step outside the explanations,
+    // whatever the reliability. A step with a missed update is still explained.
+    // A candidate explains a reading only if the belief lets it apply (a
+    // repeated step reports a value its precondition rules out).
+    std::vector<bool> can_apply(out.candidates.size(), false);
+    for (std::size_t i = 0; i < out.candidates.size(); ++i) {
+      double p = 1.0;
+      for (const auto& c : d.steps[idx(out.candidates[i])].precondition) {
+        double q = 0.0;
+        for (auto v : c.allowed) q += belief(c.attribute, v);
+        p *= q;
+      }
+      can_apply[i] = p >= config_.explained_precondition;
+    }
+    // ... and only with a fair share of the prior: a reading that only an
+    // unlikely explanation expects is better explained as a mistake in the
+    // likely one.
+    double prior_total = 0.0;
+    for (double p : out.prior) prior_total += p;
+    out.wrong_step_suspected = out.candidates.empty();
+    for (const auto& r : out.notification) {
+      double share = 0.0;
+      for (std::size_t i = 0; i < out.candidates.size(); ++i) {
+        const Effect* e = d.steps[idx(out.candidates[i])].effect_on(r.attribute);
+        if (can_apply[i] && e && e->value == r.value) share += out.prior[i];
+      }
+      if (!(share > 0.0) || share < config_.explained_share * prior_total) out.wrong_step_suspected = true;
+    }
+  }
   return out;
 }
 
@@ -402,6 +462,7 @@ std::vector<Recognizer::BuiltNet> Recognizer::build_bottom_up(StepId s) const {
       if (d.is_step(top)) continue;
       const MethodId m = d.method_of_task(top);
       if (!d.methods[idx(m)].goal) continue;
+      if (config_.start_goals_only && !contains(d.methods[idx(m)].start_steps, s)) continue;
       out.push_back({goal_index(m), std::make_shared<const TaskNet>(finish_net(m, std::move(tree), weight, {s}))});
       continue;
     }
@@ -431,6 +492,7 @@ void Recognizer::expand(const StepInference& inf) {
   const double dt = config_.delete_trigger;
 
   // Part 1 (§2.7), on the belief before the world update: start new goals.
+  std::vector<bool> started_goal(old_count, false);  // part 1 began a goal from this explanation
   std::vector<std::vector<BuiltNet>> built(d.steps.size());
   std::vector<bool> built_done(d.steps.size(), false);
   for (std::size_t x = 0; x < old_count; ++x) {
@@ -455,6 +517,7 @@ void Recognizer::expand(const StepInference& inf) {
         used |= bit;
         const double prob = p * b.net->expand_probability * old.probability;
         if (!(prob > dt)) continue;
+        started_goal[x] = true;
         Explanation e;
         e.probability = prob;
         e.ongoing = old.ongoing;
@@ -473,6 +536,20 @@ void Recognizer::expand(const StepInference& inf) {
       }
     }
   }
+
+  // A step that starts a goal may instead have been a mistake (a repeated
+  // step): keep each such old explanation as it was, with the mistake
+  // probability, so a goal wrongly started here can lose to the explanations
+  // that ignore it as later steps fail to continue it.
+  if (config_.mistake_probability > 0.0)
+    for (std::size_t x = 0; x < old_count; ++x) {
+      if (!started_goal[x] || explanations_[x].forest.empty()) continue;
+      const double prob = explanations_[x].probability * config_.mistake_probability;
+      if (!(prob > dt)) continue;
+      Explanation e = explanations_[x];
+      e.probability = prob;
+      next.push_back(std::move(e));
+    }
 
   update_world_belief(inf);
 
@@ -617,7 +694,7 @@ void Recognizer::repair_wrong_step(const StepInference& inf) {
         const NodeIndex n = tree.find(s);
         if (n != no_node && tree.node(n).complete) queue.push_back(n);
       }
-      bool changed = !queue.empty();
+      const bool changed = config_.repair_incomplete_nodes || !queue.empty();
       while (!queue.empty()) {
         const NodeIndex n = queue.front();
         queue.pop_front();
@@ -680,6 +757,12 @@ void Recognizer::repair_wrong_step(const StepInference& inf) {
       const double s = std::clamp(mass > 0.0 ? score[k] / mass : 0.0, 0.0, 1.0);
       if (config_.repair_threshold && !(s > *config_.repair_threshold)) continue;
       double* m = marginals_.data() + d.value_offset[a];
+      if (config_.repair_mixes_belief) {
+        // The explanations that propose nothing for this attribute keep their
+        // belief: a repair by an unlikely explanation moves it a little.
+        for (std::size_t w = 0; w < n; ++w) m[w] = (w == v ? s : 0.0) + (1.0 - s) * m[w];
+        continue;
+      }
       double others = 0.0;
       for (std::size_t w = 0; w < n; ++w)
         if (w != v) others += m[w];
