@@ -19,6 +19,11 @@ SessionConfig config_of(const storage::SessionRecord& r) {
   SessionConfig c;
   if (auto p = policy_from_string(r.policy)) c.policy = *p;
   c.sensor_reliability = r.sensor_reliability;
+  // The recognizer the session started with: sessions written before presets
+  // were recorded ran the paper's recognizer, and replay must use it again.
+  const json config = json::parse(r.config, nullptr, false);
+  const std::string preset = config.is_object() ? config.value("preset", std::string("paper")) : std::string("paper");
+  if (auto rc = RecognitionConfig::preset(preset)) c.recognition = *rc;
   return c;
 }
 

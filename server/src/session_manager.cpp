@@ -105,7 +105,8 @@ api::Result<storage::SessionRecord> session_manager::create(const api::CreateSes
   rec.sensor_reliability = request.sensor_reliability;
   rec.status = storage::SessionStatus::open;
   rec.created_at_ms = now_ms();
-  nlohmann::json config{{"policy", rec.policy}, {"seed_given", request.seed.has_value()}};
+  // "preset" pins the recognizer, so a restore replays with the one the session ran.
+  nlohmann::json config{{"policy", rec.policy}, {"seed_given", request.seed.has_value()}, {"preset", "default"}};
   if (rec.sensor_reliability) config["sensor_reliability"] = *rec.sensor_reliability;
   rec.config = config.dump();
   rec.domain_sha256 = version->sha256;
