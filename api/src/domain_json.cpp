@@ -1,4 +1,5 @@
 #include "d4gr/api/domain_json.hpp"
+#include "d4gr/api/rules.hpp"
 
 #include <algorithm>
 #include <cctype>
@@ -111,12 +112,6 @@ bool is_identifier(std::string_view s) {
   return std::all_of(s.begin(), s.end(), [](char c) {
     return std::isalnum(static_cast<unsigned char>(c)) || c == '_';
   });
-}
-
-bool is_domain_name(std::string_view s) {
-  auto lower_or_digit = [](char c) { return (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9'); };
-  if (s.empty() || !lower_or_digit(s[0])) return false;
-  return std::all_of(s.begin(), s.end(), [&](char c) { return lower_or_digit(c) || c == '_' || c == '-'; });
 }
 
 std::string type_name(const json& v) {
@@ -259,8 +254,8 @@ DomainLoad DomainBuilder::build(const json& doc) {
     else if (v->get<std::int64_t>() != 1) r_.fail("/version", "version " + v->dump() + " is not supported (only 1)");
   }
   if (auto n = r_.string(doc, "", "name", true)) {
-    if (!is_domain_name(*n))
-      r_.fail("/name", in_quotes(*n) + " is not a domain name (lower-case letters, digits, '_' and '-')", false);
+    if (!valid_domain_name(*n))
+      r_.fail("/name", in_quotes(*n) + " is not a domain name (" + std::string(kDomainNameRule) + ")", false);
     d_->name = *n;
   }
   if (auto t = r_.string(doc, "", "title", false, false)) d_->title = *t;

@@ -88,15 +88,6 @@ std::optional<Problem> check_strings(const json& j, const std::string& path, std
   return std::nullopt;
 }
 
-bool valid_id_chars(std::string_view s) {
-  for (char c : s) {
-    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' || c == '-' ||
-                    c == '.' || c == '@' || c == ':';
-    if (!ok) return false;
-  }
-  return true;
-}
-
 std::string method_name(const Domain& d, MethodId m) { return d.methods[static_cast<std::size_t>(m)].name; }
 
 double round_prob(double p) { return p; }  // probabilities are sent exactly (round-trip doubles)
@@ -119,18 +110,16 @@ Result<json> parse_document(std::string_view text, const JsonLimits& limits) {
   return j;
 }
 
-Result<CreateSession> parse_create_session(const json& body, const JsonLimits& limits) {
+// The limits are not consulted: user ids follow rules.hpp, the same for every
+// endpoint (the parameter stays so that callers need not change).
+Result<CreateSession> parse_create_session(const json& body, const JsonLimits& /*limits*/) {
   if (!body.is_object()) return wrong_type("", "an object", body);
   if (auto p = check_members(body, {"user_id", "domain", "policy", "seed", "sensor_reliability"})) return *p;
   CreateSession out;
   if (auto it = body.find("user_id"); it != body.end()) {
     if (!it->is_string()) return wrong_type("/user_id", "a string", *it);
     const auto& s = it->get_ref<const std::string&>();
-    if (s.empty() || s.size() > limits.max_id)
-      return Problem{errc::invalid_value, "/user_id must have 1 to " + std::to_string(limits.max_id) + " characters",
-                     "/user_id"};
-    if (!valid_id_chars(s))
-      return Problem{errc::invalid_value, "/user_id may only hold letters, digits and _ - . @ :", "/user_id"};
+    if (!valid_user_id(s)) return Problem{errc::invalid_value, "/user_id must be " + std::string(kUserIdRule), "/user_id"};
     out.user_id = s;
   }
   auto dom = body.find("domain");
@@ -161,9 +150,60 @@ Result<CreateSession> parse_create_session(const json& body, const JsonLimits& l
   if (auto it = body.find("sensor_reliability"); it != body.end()) {
     if (!it->is_number()) return wrong_type("/sensor_reliability", "a number", *it);
     double r = it->get<double>();
-    if (!(r >= 0.5 && r <= 1.0))
-      return Problem{errc::invalid_value, "/sensor_reliability must be in [0.5, 1]", "/sensor_reliability"};
+    if (!valid_sensor_reliability(r))
+      return Problem{errc::invalid_value, "/sensor_reliability must be in " + std::string(kSensorReliabilityRule),
+                     "/sensor_reliability"};
     out.sensor_reliability = r;
+  }
+  return out;
+}
+
+std::string_view to_string(TokenScope scope) noexcept {
+  switch (scope) {
+    case TokenScope::admin: return "admin";
+    case TokenScope::device: return "device";
+    case TokenScope::caregiver: return "caregiver";
+  }
+  return "device";
+}
+
+Result<CreateToken> parse_create_token(const json& body, const JsonLimits& limits) {
+  if (!body.is_object()) return wrong_type("", "an object", body);
+  if (auto p = check_members(body, {"scope", "user_ids", "label"})) return *p;
+  CreateToken out;
+  auto sc = body.find("scope");
+  if (sc == body.end()) return Problem{errc::missing_field, "/scope is required", "/scope"};
+  if (!sc->is_string()) return wrong_type("/scope", "a string", *sc);
+  const auto& scope = sc->get_ref<const std::string&>();
+  if (scope == "admin") out.scope = TokenScope::admin;
+  else if (scope == "device") out.scope = TokenScope::device;
+  else if (scope == "caregiver") out.scope = TokenScope::caregiver;
+  else return Problem{errc::invalid_value, "/scope must be admin, device or caregiver", "/scope"};
+  if (auto it = body.find("user_ids"); it != body.end()) {
+    if (!it->is_array()) return wrong_type("/user_ids", "an array of user ids", *it);
+    if (it->size() > limits.max_token_users)
+      return Problem{errc::invalid_value, "/user_ids may list at most " + std::to_string(limits.max_token_users) + " users",
+                     "/user_ids"};
+    for (std::size_t i = 0; i < it->size(); ++i) {
+      const json& u = (*it)[i];
+      const std::string field = pointer_append("/user_ids", i);
+      if (!u.is_string()) return wrong_type(field, "a string (a user id)", u);
+      // The value is not quoted: the rule says what is wrong, the pointer where.
+      if (!valid_user_id(u.get_ref<const std::string&>()))
+        return Problem{errc::invalid_value, field + " must be " + std::string(kUserIdRule), field};
+      out.user_ids.push_back(u.get<std::string>());
+    }
+  }
+  if (out.scope == TokenScope::admin && !out.user_ids.empty())
+    return Problem{errc::invalid_value, "an admin token has no users", "/user_ids"};
+  if (out.scope == TokenScope::device && out.user_ids.size() != 1)
+    return Problem{errc::invalid_value, "a device token has exactly one user", "/user_ids"};
+  if (auto it = body.find("label"); it != body.end()) {
+    if (!it->is_string()) return wrong_type("/label", "a string", *it);
+    if (it->get_ref<const std::string&>().size() > kMaxTokenLabelLength)
+      return Problem{errc::string_too_long, "/label is longer than " + std::to_string(kMaxTokenLabelLength) + " bytes",
+                     "/label"};
+    out.label = it->get<std::string>();
   }
   return out;
 }

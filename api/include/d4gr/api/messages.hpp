@@ -20,6 +20,7 @@
 #include <nlohmann/json.hpp>
 
 #include "d4gr/api/problem.hpp"
+#include "d4gr/api/rules.hpp"
 #include "d4gr/dialogue.hpp"
 #include "d4gr/domain.hpp"
 #include "d4gr/recognizer.hpp"
@@ -49,7 +50,8 @@ struct JsonLimits {
   int max_depth = 16;                // nesting of arrays and objects
   std::size_t max_string = 4096;     // any string or member name in a request
   std::size_t max_speech = 1000;     // speech `text`
-  std::size_t max_id = 128;          // client ids, user ids
+  std::size_t max_id = 128;          // client (envelope) ids; user ids follow rules.hpp
+  std::size_t max_token_users = 1000;  // POST /v1/tokens `user_ids`
 };
 
 // Parses a request body / WebSocket text under the limits: malformed_json
@@ -65,6 +67,21 @@ struct CreateSession {
   std::optional<double> sensor_reliability;  // [0.5, 1]
 };
 Result<CreateSession> parse_create_session(const nlohmann::json& body, const JsonLimits& limits);
+
+// POST /v1/tokens: {scope, user_ids?, label?}. Unknown members are refused;
+// every user id must satisfy valid_user_id (422 invalid_value at its pointer,
+// e.g. "/user_ids/2"); an admin token has no users, a device token exactly one,
+// a caregiver token any number up to limits.max_token_users; `label` is a
+// string of at most kMaxTokenLabelLength bytes. Duplicate ids are kept (the
+// store removes them).
+enum class TokenScope { admin, device, caregiver };  // the same names as storage::TokenScope
+std::string_view to_string(TokenScope scope) noexcept;
+struct CreateToken {
+  TokenScope scope = TokenScope::device;
+  std::vector<std::string> user_ids;  // in the document's order
+  std::string label;
+};
+Result<CreateToken> parse_create_token(const nlohmann::json& body, const JsonLimits& limits);
 
 // POST /v1/sessions/{id}/events: {readings: {"faucet_1.state": "on", ...}, time?}.
 // `time` is the client's clock, integer milliseconds since the Unix epoch.
