@@ -1,5 +1,6 @@
 #include "d4gr/api/domain_json.hpp"
 #include "d4gr/api/rules.hpp"
+#include "json_error.hpp"
 
 #include <algorithm>
 #include <cctype>
@@ -89,10 +90,8 @@ std::optional<json> parse_text(std::string_view text, std::vector<DomainProblem>
     json doc = json::parse(text.begin(), text.end(), callback);
     problems.insert(problems.end(), duplicates.begin(), duplicates.end());
     return doc;
-  } catch (const json::parse_error& e) {
-    std::string what = e.what();
-    if (auto close = what.find("] "); what.rfind("[json.exception", 0) == 0 && close != std::string::npos)
-      what = what.substr(close + 2);
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for 1e400
+    const std::string what = detail::json_error_detail(e);
     problems.push_back({"", "malformed JSON: " + what});
     return std::nullopt;
   }

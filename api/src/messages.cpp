@@ -1,5 +1,7 @@
 #include "d4gr/api/messages.hpp"
 
+#include "json_error.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -101,10 +103,8 @@ Result<json> parse_document(std::string_view text, const JsonLimits& limits) {
   json j;
   try {
     j = json::parse(text.begin(), text.end());
-  } catch (const json::parse_error& e) {
-    std::string what = e.what();
-    if (auto pos = what.find("] "); pos != std::string::npos) what = what.substr(pos + 2);
-    return Problem{errc::malformed_json, what};
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for 1e400
+    return Problem{errc::malformed_json, detail::json_error_detail(e)};
   }
   if (auto p = check_strings(j, "", limits.max_string)) return *p;
   return j;

@@ -60,7 +60,62 @@ void escape_member(std::string& out, std::string_view member) {
   }
 }
 
+// Length of the well-formed UTF-8 sequence at the start of `s`, 0 if there is
+// none (Unicode 15, table 3-7: the second byte's range depends on the first).
+std::size_t utf8_sequence(std::string_view s) noexcept {
+  const auto b = [&](std::size_t i) { return static_cast<unsigned char>(s[i]); };
+  const unsigned char c = b(0);
+  if (c < 0x80) return 1;
+  std::size_t n = 0;
+  unsigned char lo = 0x80, hi = 0xbf;  // range of the second byte
+  if (c >= 0xc2 && c <= 0xdf) n = 2;
+  else if (c == 0xe0) n = 3, lo = 0xa0;
+  else if (c >= 0xe1 && c <= 0xec) n = 3;
+  else if (c == 0xed) n = 3, hi = 0x9f;  // no surrogates
+  else if (c >= 0xee && c <= 0xef) n = 3;
+  else if (c == 0xf0) n = 4, lo = 0x90;
+  else if (c >= 0xf1 && c <= 0xf3) n = 4;
+  else if (c == 0xf4) n = 4, hi = 0x8f;  // <= U+10FFFF
+  else return 0;
+  if (s.size() < n || b(1) < lo || b(1) > hi) return 0;
+  for (std::size_t i = 2; i < n; ++i)
+    if ((b(i) & 0xc0) != 0x80) return 0;
+  return n;
+}
+
+nlohmann::json errors_json(const std::vector<FieldError>& errors) {
+  auto arr = nlohmann::json::array();
+  for (const auto& e : errors) arr.push_back({{"field", utf8_or_replaced(e.field)}, {"detail", utf8_or_replaced(e.detail)}});
+  return arr;
+}
+
 }  // namespace
+
+bool is_utf8(std::string_view s) noexcept {
+  for (std::size_t i = 0; i < s.size();) {
+    const auto n = utf8_sequence(s.substr(i));
+    if (n == 0) return false;
+    i += n;
+  }
+  return true;
+}
+
+std::string utf8_or_replaced(std::string_view s) {
+  if (is_utf8(s)) return std::string(s);
+  std::string out;
+  out.reserve(s.size() + 8);
+  for (std::size_t i = 0; i < s.size();) {
+    const auto n = utf8_sequence(s.substr(i));
+    if (n == 0) {
+      out += "\xEF\xBF\xBD";  // U+FFFD
+      ++i;
+    } else {
+      out.append(s.substr(i, n));
+      i += n;
+    }
+  }
+  return out;
+}
 
 std::string_view code_name(errc e) noexcept { return entry(e).name; }
 std::string_view title(errc e) noexcept { return entry(e).title; }
@@ -91,33 +146,28 @@ nlohmann::json problem_json(const Problem& p, std::string_view instance, std::st
   j["type"] = "urn:d4gr:problem:" + std::string(code_name(p.code));
   j["title"] = title(p.code);
   j["status"] = p.status();
-  j["detail"] = p.detail.empty() ? std::string(title(p.code)) : p.detail;
+  j["detail"] = p.detail.empty() ? std::string(title(p.code)) : utf8_or_replaced(p.detail);
   j["code"] = code_name(p.code);
-  if (!instance.empty()) j["instance"] = instance;
-  if (!p.field.empty()) j["field"] = p.field;
-  if (!p.errors.empty()) {
-    auto& arr = j["errors"] = nlohmann::json::array();
-    for (const auto& e : p.errors) arr.push_back({{"field", e.field}, {"detail", e.detail}});
-  }
+  if (!instance.empty()) j["instance"] = utf8_or_replaced(instance);
+  if (!p.field.empty()) j["field"] = utf8_or_replaced(p.field);
+  if (!p.errors.empty()) j["errors"] = errors_json(p.errors);
   if (p.retry_after) j["retry_after"] = *p.retry_after;
-  if (!request_id.empty()) j["request_id"] = request_id;
+  if (!request_id.empty()) j["request_id"] = utf8_or_replaced(request_id);
   return j;
 }
 
 nlohmann::json ws_error_json(const Problem& p, const nlohmann::json* client_id, std::int64_t seq) {
   nlohmann::json j;
   j["type"] = "error";
-  if (client_id && !client_id->is_null()) j["id"] = *client_id;
+  if (client_id && client_id->is_string()) j["id"] = utf8_or_replaced(client_id->get_ref<const std::string&>());
+  else if (client_id && !client_id->is_null()) j["id"] = *client_id;
   j["seq"] = seq;
   j["code"] = code_name(p.code);
   j["status"] = p.status();
   j["title"] = title(p.code);
-  j["detail"] = p.detail.empty() ? std::string(title(p.code)) : p.detail;
-  if (!p.field.empty()) j["field"] = p.field;
-  if (!p.errors.empty()) {
-    auto& arr = j["errors"] = nlohmann::json::array();
-    for (const auto& e : p.errors) arr.push_back({{"field", e.field}, {"detail", e.detail}});
-  }
+  j["detail"] = p.detail.empty() ? std::string(title(p.code)) : utf8_or_replaced(p.detail);
+  if (!p.field.empty()) j["field"] = utf8_or_replaced(p.field);
+  if (!p.errors.empty()) j["errors"] = errors_json(p.errors);
   if (p.retry_after) j["retry_after"] = *p.retry_after;
   return j;
 }

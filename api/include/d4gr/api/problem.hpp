@@ -86,11 +86,22 @@ struct Problem {
 
 // The RFC 9457 body: {type, title, status, detail, instance, code, field?,
 // errors?, retry_after?, request_id?}.
+// Every string taken from the arguments (detail, field, errors, instance,
+// request_id) goes through utf8_or_replaced, so the result always serialises
+// with a strict dump(): a caller may pass the raw request path as `instance`.
 nlohmann::json problem_json(const Problem& p, std::string_view instance, std::string_view request_id);
 
 // The WebSocket frame: {type:"error", code, status, title, detail, field?,
 // retry_after?, id? (the client's id, echoed), seq (the session's last seq)}.
+// Strings are made valid UTF-8 as in problem_json (a string id included).
 nlohmann::json ws_error_json(const Problem& p, const nlohmann::json* client_id, std::int64_t seq);
+
+// True when `s` is well-formed UTF-8 (no overlongs, no surrogates, nothing
+// above U+10FFFF): exactly what nlohmann's strict dump() accepts.
+bool is_utf8(std::string_view s) noexcept;
+// `s` itself when it is well-formed UTF-8; otherwise each byte that does not
+// begin a well-formed sequence becomes U+FFFD.
+std::string utf8_or_replaced(std::string_view s);
 
 // JSON pointer of an object member below `parent` ("" is the root):
 // pointer_append("/readings", "a/b") == "/readings/a~1b".
