@@ -1,5 +1,6 @@
 #include "request_target.hpp"
 
+#include <cstdint>
 #include <system_error>
 
 namespace d4gr::server {

@@ -10,3 +10,10 @@ if(D4GR_TSAN AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   target_compile_options(server_tests PRIVATE -Wno-tsan)  # Asio's fences (see server/CMakeLists.txt)
 endif()
 gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 180)
+
+# server/src/request_target.cpp alone (it has no Beast dependency): request
+# target decoding and static-file resolution.
+add_executable(request_target_tests request_target_test.cpp ${PROJECT_SOURCE_DIR}/server/src/request_target.cpp)
+target_include_directories(request_target_tests PRIVATE ${PROJECT_SOURCE_DIR}/server/src)
+target_link_libraries(request_target_tests PRIVATE GTest::gtest_main d4gr_warnings)
+gtest_discover_tests(request_target_tests DISCOVERY_TIMEOUT 60)
