@@ -8,6 +8,7 @@ packages=(
   nlohmann-json3-dev libeigen3-dev libsqlite3-dev sqlite3
   libgtest-dev libgmock-dev libbenchmark-dev
   gnuplot-nox                 # d4gr-eval --plot
+  clang libclang-rt-14-dev    # cmake --preset fuzz: clang++ and libFuzzer + sanitizer runtimes
   ca-certificates curl
 )
 if [ "${D4GR_WITH_BROWSER:-0}" = "1" ]; then
