@@ -13,6 +13,7 @@ targets=(fuzz_rest_bodies fuzz_ws_frames fuzz_domain_documents fuzz_scenario_doc
 cmake --preset fuzz >/dev/null
 cmake --build --preset fuzz -j "${D4GR_FUZZ_JOBS:-2}"
 
+TIMEFORMAT='%U+%S'  # user+system CPU seconds of one run (bash `time`)
 work=$(mktemp -d "${TMPDIR:-/tmp}/d4gr-fuzz.XXXXXX")
 trap 'rm -rf "$work"' EXIT
 export ASAN_OPTIONS="${ASAN_OPTIONS:-abort_on_error=1:detect_leaks=1}"
@@ -25,9 +26,11 @@ for t in "${targets[@]}"; do
   dict=tests/fuzz/json.dict
   [ "$t" = fuzz_request_target ] && dict=tests/fuzz/request_target.dict
   # -timeout: one input may take 10 s at most (a hang is a finding too).
-  if ./build/fuzz/tests/fuzz/"$t" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
+  # The CPU seconds it got are printed too: on a shared machine they, not
+  # the wall time, explain the execution count.
+  if { time ./build/fuzz/tests/fuzz/"$t" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
       -print_final_stats=1 -dict="$dict" -artifact_prefix="$work/$t/crashes/" \
-      "$work/$t/corpus" >"$work/$t/log" 2>&1; then
+      "$work/$t/corpus" >"$work/$t/log" 2>&1; } 2>"$work/$t/cpu"; then
     status=ok
   else
     status=FAILED
@@ -40,7 +43,7 @@ for t in "${targets[@]}"; do
   execs=$(awk '/stat::number_of_executed_units/ {print $2}' "$work/$t/log" | tail -n 1)
   execs=${execs:-0}
   total=$((total + execs))
-  printf '%-26s %-7s %12s executions in %ss\n' "$t" "$status" "$execs" "$seconds"
+  printf '%-26s %-7s %12s executions in %ss (%s CPU s)\n' "$t" "$status" "$execs" "$seconds" "$(awk -F+ '{printf "%.1f", $1 + $2}' "$work/$t/cpu")"
 done
 printf '%-26s %-7s %12s executions\n' total "" "$total"
 if [ ${#failed[@]} -gt 0 ]; then
