@@ -174,7 +174,7 @@ paths:
 
   /v1/domains/{name}:
     parameters:
-      - {name: name, in: path, required: true, schema: {type: string, pattern: '^[a-z0-9_]{1,64}$'}}
+      - {name: name, in: path, required: true, schema: {type: string, pattern: '^[a-z0-9][a-z0-9_-]{0,63}$'}}
     get:
       tags: [domains]
       summary: One domain document (goals, methods, steps, sensors, texts)
@@ -494,8 +494,8 @@ paths:
                 user_ids:
                   type: array
                   description: device - exactly one; caregiver - any number; admin - none
-                  items: {type: string, minLength: 1}
-                label: {type: string}
+                  items: {type: string, pattern: '^[A-Za-z0-9_.@:-]{1,128}$', description: the same rule as a session's user_id}
+                label: {type: string, maxLength: 256}
       responses:
         '201':
           description: Created.

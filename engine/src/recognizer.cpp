@@ -390,8 +390,11 @@ void Recognizer::update_net(TaskNet& net) const {
   std::deque<std::pair<TaskTree, double>> queue;
   queue.emplace_back(tree, 1.0);
   while (!queue.empty()) {
-    auto [t, factor] = std::move(queue.front());
+    // Not a structured binding: clang 14 (the fuzz build) cannot capture one in a lambda.
+    auto front = std::move(queue.front());
     queue.pop_front();
+    TaskTree& t = front.first;
+    const double factor = front.second;
     NodeIndex expandable = no_node;
     const auto leaves = t.leaves();
     for (auto leaf : leaves) {

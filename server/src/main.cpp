@@ -15,6 +15,7 @@
 
 #include "auth.hpp"
 #include "config.hpp"
+#include "d4gr/api/rules.hpp"
 #include "d4gr/storage/store.hpp"
 #include "logger.hpp"
 #include "server.hpp"
@@ -75,6 +76,11 @@ int token_command(std::vector<std::string> args) {
       return std::fprintf(stderr, "d4gr-server: a device token needs exactly one --user\n"), 2;
     if (*scope == storage::TokenScope::admin && !users.empty())
       return std::fprintf(stderr, "d4gr-server: an admin token takes no --user\n"), 2;
+    for (const auto& u : users)
+      if (!d4gr::api::valid_user_id(u))
+        return std::fprintf(stderr, "d4gr-server: --user \"%s\": a user id is %s\n", u.c_str(),
+                            std::string(d4gr::api::kUserIdRule).c_str()),
+               2;
     auto store = open_store(cfg);
     if (!store) return 1;
     storage::Status st;

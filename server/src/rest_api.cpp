@@ -13,6 +13,7 @@
 
 #include "d4gr/api/domain_json.hpp"
 #include "d4gr/api/messages.hpp"
+#include "d4gr/api/rules.hpp"
 
 namespace d4gr::server {
 
@@ -35,11 +36,6 @@ std::optional<std::int64_t> parse_int(const std::string& s) {
   auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
   if (ec != std::errc{} || p != s.data() + s.size()) return std::nullopt;
   return v;
-}
-
-bool valid_name(const std::string& s) {
-  return !s.empty() && s.size() <= 64 &&
-         std::all_of(s.begin(), s.end(), [](char c) { return (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_'; });
 }
 
 std::string bearer_of(const std::string& authorization) {
@@ -433,8 +429,8 @@ void rest_api::put_domain(std::shared_ptr<ctx> c, const std::string& name) {
   auto who = authenticate(*c);
   if (!who) return;
   if (!who->admin()) return c->fail({errc::forbidden, "only an admin token may load domains"});
-  if (!valid_name(name))
-    return c->fail({errc::invalid_parameter, "a domain name is 1 to 64 characters of a-z, 0-9 and _", "name"});
+  if (!api::valid_domain_name(name))
+    return c->fail({errc::invalid_parameter, "a domain name is " + std::string(api::kDomainNameRule), "name"});
   auto limits = json_limits(s_.config.limits);
   limits.max_depth = std::max(limits.max_depth, 32);
   auto doc = api::parse_document(c->req.body, limits);
@@ -633,35 +629,12 @@ void rest_api::create_token(std::shared_ptr<ctx> c) {
   if (!who->admin()) return c->fail({errc::forbidden, "only an admin token may manage tokens"});
   auto doc = api::parse_document(c->req.body, json_limits(s_.config.limits));
   if (!doc) return c->fail(doc.problem());
-  const json& b = *doc;
-  if (!b.is_object()) return c->fail({errc::wrong_type, "the body must be an object", ""});
-  for (auto it = b.begin(); it != b.end(); ++it)
-    if (it.key() != "scope" && it.key() != "user_ids" && it.key() != "label")
-      return c->fail({errc::unknown_field, "unknown member \"" + it.key() + "\" (allowed: scope, user_ids, label)",
-                      api::pointer_append("", it.key())});
-  if (!b.contains("scope")) return c->fail({errc::missing_field, "/scope is required", "/scope"});
-  if (!b["scope"].is_string()) return c->fail({errc::wrong_type, "/scope must be a string", "/scope"});
-  auto scope = storage::parse_token_scope(b["scope"].get<std::string>());
-  if (!scope) return c->fail({errc::invalid_value, "/scope must be admin, device or caregiver", "/scope"});
-  std::vector<std::string> users;
-  if (b.contains("user_ids")) {
-    if (!b["user_ids"].is_array()) return c->fail({errc::wrong_type, "/user_ids must be an array of strings", "/user_ids"});
-    for (std::size_t i = 0; i < b["user_ids"].size(); ++i) {
-      const auto& u = b["user_ids"][i];
-      if (!u.is_string() || u.get<std::string>().empty())
-        return c->fail({errc::wrong_type, "a user id must be a non-empty string", api::pointer_append("/user_ids", i)});
-      users.push_back(u.get<std::string>());
-    }
-  }
-  if (*scope == storage::TokenScope::admin && !users.empty())
-    return c->fail({errc::invalid_value, "an admin token has no users", "/user_ids"});
-  if (*scope == storage::TokenScope::device && users.size() != 1)
-    return c->fail({errc::invalid_value, "a device token has exactly one user", "/user_ids"});
-  std::string label;
-  if (b.contains("label")) {
-    if (!b["label"].is_string()) return c->fail({errc::wrong_type, "/label must be a string", "/label"});
-    label = b["label"].get<std::string>();
-  }
+  auto request = api::parse_create_token(*doc, json_limits(s_.config.limits));
+  if (!request) return c->fail(request.problem());
+  const auto scope = storage::parse_token_scope(api::to_string(request->scope));
+  if (!scope) return c->fail({errc::internal, "unknown token scope"});
+  std::vector<std::string> users = request->user_ids;
+  std::string label = request->label;
   net::post(s_.workers, [this, c, scope = *scope, users, label]() {
     storage::Status st;
     auto t = server::create_token(s_.store, scope, users, label, st);

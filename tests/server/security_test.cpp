@@ -258,6 +258,29 @@ TEST_F(SecurityTest, MalformedHttpFramingIsA400) {
   EXPECT_TRUE(alive());
 }
 
+TEST_F(SecurityTest, TokenUserIdsFollowTheSessionRule) {
+  http_client c(srv->port());
+  const auto before = c.get("/v1/tokens", admin).json_body()["tokens"].size();
+  for (const json& users : {json{"bad user"}, json{"a/b"}, json{std::string(129, 'u')}, json{""}, json{"ok", "no\nline"}}) {
+    auto r = c.post("/v1/tokens", json{{"scope", "caregiver"}, {"user_ids", users}}, admin);
+    EXPECT_TRUE(is_problem(r, 422, "invalid_value") || is_problem(r, 422, "wrong_type")) << users.dump() << " " << r.body;
+  }
+  EXPECT_EQ(c.get("/v1/tokens", admin).json_body()["tokens"].size(), before);  // nothing written
+  // The same rule on the command line.
+  EXPECT_EQ(run_command({D4GR_SERVER_BIN, "token", "create", "--db", srv->db(), "--scope", "device", "--user", "bad user"})
+                .exit_code,
+            2);
+  EXPECT_EQ(c.post("/v1/tokens", json{{"scope", "caregiver"}, {"user_ids", {"alice", "bob.smith@home:1"}}}, admin).status, 201);
+}
+
+TEST_F(SecurityTest, DomainNamesFollowTheLoadersRule) {
+  http_client c(srv->port());
+  json doc = c.get("/v1/domains/wang2017-kitchen", admin).json_body();
+  ASSERT_EQ(doc.value("name", ""), "wang2017-kitchen");
+  EXPECT_EQ(c.request("PUT", "/v1/domains/wang2017-kitchen", doc.dump(), admin).status, 200);
+  EXPECT_TRUE(is_problem(c.request("PUT", "/v1/domains/-lead", doc.dump(), admin), 400, "invalid_parameter"));
+}
+
 TEST_F(SecurityTest, AnEncodedSlashStaysInsideItsSegment) {
   const std::string id = create_session();
   http_client c(srv->port());
