@@ -31,6 +31,9 @@ endif()
 find_package(Threads REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(SQLite3 REQUIRED)
+# libpq, the PostgreSQL client library (Debian: libpq-dev), for the PostgreSQL backend.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)
 find_package(Boost 1.80 REQUIRED)
 find_package(GTest REQUIRED)
 

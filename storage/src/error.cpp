@@ -38,6 +38,7 @@ const char* to_string(errc e) noexcept {
     case errc::schema_too_new: return "schema_too_new";
     case errc::io_error: return "io_error";
     case errc::unavailable: return "unavailable";
+    case errc::not_supported: return "not_supported";
   }
   return "unknown";
 }
@@ -94,6 +95,24 @@ errc errc_from_sqlite_write(int sqlite_code) noexcept {
   return errc_from_sqlite(sqlite_code);
 }
 
+errc errc_from_sqlstate(std::string_view state) noexcept {
+  if (state.size() != 5) return errc::io_error;
+  const std::string_view cls = state.substr(0, 2);
+  if (state == "23505") return errc::already_exists;  // unique_violation
+  if (state == "23503") return errc::not_found;       // foreign_key_violation
+  if (state == "25006") return errc::unavailable;     // read_only_sql_transaction
+  if (state == "55P03" || state == "40001" || state == "40P01" || state == "57014") {
+    return errc::busy;  // lock_not_available, serialization_failure, deadlock, cancelled
+  }
+  if (state == "57P01" || state == "57P02" || state == "57P03" || state == "57P04" ||
+      state == "57P05") {
+    return errc::unavailable;  // shutdown, crash, cannot connect now, database dropped, idle
+  }
+  if (cls == "08" || cls == "53" || cls == "58") return errc::unavailable;
+  if (cls == "23" || cls == "22") return errc::invalid_argument;
+  return errc::io_error;
+}
+
 Status::Status(errc code, std::string message) : code_(code), message_(std::move(message)) {}
 
 std::string Status::to_string() const {
@@ -109,6 +128,12 @@ std::ostream& operator<<(std::ostream& os, const Status& s) { return os << s.to_
 
 StorageError::StorageError(errc code, int sqlite_code, const std::string& message)
     : std::runtime_error(message), code_(code), sqlite_code_(sqlite_code) {}
+
+StorageError StorageError::postgres(errc code, std::string sqlstate, const std::string& message) {
+  StorageError error(code, 0, message);
+  error.sqlstate_ = std::move(sqlstate);
+  return error;
+}
 
 Status StorageError::to_write_status() const {
   // Only CANTOPEN reads differently on a write; every other code stands as thrown.

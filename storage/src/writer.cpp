@@ -1,10 +1,6 @@
 #include "d4gr/storage/writer.hpp"
 
-#include <sqlite3.h>
-#include <sys/statvfs.h>
-
 #include <algorithm>
-#include <filesystem>
 #include <future>
 #include <iterator>
 #include <memory>
@@ -47,16 +43,6 @@ Status check_request_shape(const AppendRequest& request) {
   return {};
 }
 
-// Bytes an unprivileged writer may still use on the database's file system; nullopt when
-// unknown (then the probe does not wait for space, it just tries).
-std::optional<std::uint64_t> available_bytes(const std::string& database_path) {
-  std::filesystem::path dir = std::filesystem::path(database_path).parent_path();
-  if (dir.empty()) dir = ".";
-  struct statvfs fs {};
-  if (::statvfs(dir.c_str(), &fs) != 0) return std::nullopt;
-  return static_cast<std::uint64_t>(fs.f_bavail) * static_cast<std::uint64_t>(fs.f_frsize);
-}
-
 void invoke(const AppendCallback& callback, const Status& status) noexcept {
   if (!callback) return;
   try {
@@ -68,9 +54,9 @@ void invoke(const AppendCallback& callback, const Status& status) noexcept {
 
 }  // namespace
 
-Writer::Writer(Database db, WriterOptions options, std::optional<std::string> unwritable_reason,
-               ConnectionFactory reopen)
-    : options_(options), reopen_(std::move(reopen)), db_(std::move(db)) {
+Writer::Writer(std::unique_ptr<WriteConnection> connection, WriterOptions options,
+               std::optional<std::string> unwritable_reason)
+    : options_(options), connection_(std::move(connection)) {
   options_.queue_capacity = std::max<std::size_t>(options_.queue_capacity, 1);
   options_.max_batch = std::max<std::size_t>(options_.max_batch, 1);
   options_.probe_interval = std::max(options_.probe_interval, std::chrono::milliseconds(1));
@@ -164,15 +150,6 @@ void Writer::mark_unwritable(const std::string& reason) {
   queue_cv_.notify_all();  // the writer thread switches to waiting for the next probe
 }
 
-void Writer::settle_connection() noexcept {
-  if (!db_.in_transaction()) return;
-  try {
-    db_.exec("ROLLBACK");
-  } catch (const StorageError&) {
-    // Still in a transaction: the next BEGIN fails and the probe tries again later.
-  }
-}
-
 void Writer::run() {
   std::vector<Pending> group;
   for (;;) {
@@ -210,32 +187,12 @@ void Writer::probe() {
   {
     std::lock_guard lock(db_mutex_);
     try {
-      settle_connection();
-      if (db_.read_only() && reopen_) {
-        Database fresh = reopen_();
-        if (fresh.read_only()) {
-          throw StorageError(errc::unavailable, SQLITE_READONLY,
-                             "database '" + db_.path() + "' still opens read-only");
-        }
-        db_ = std::move(fresh);
-      }
-      const auto available = available_bytes(db_.path());
-      if (available && *available < options_.min_free_bytes) {
-        throw StorageError(errc::unavailable, SQLITE_FULL,
-                           "only " + std::to_string(*available) + " bytes free beside '" +
-                               db_.path() + "', waiting for " +
-                               std::to_string(options_.min_free_bytes));
-      }
-      Transaction tx(db_, Transaction::Mode::immediate);
-      db_.cached(
-             "INSERT INTO write_probe (id, writes) VALUES (1, 1) "
-             "ON CONFLICT (id) DO UPDATE SET writes = writes + 1")
-          ->run();
-      tx.commit();
+      connection_->settle();
+      connection_->probe();
     } catch (const StorageError& failure) {
       error = failure.to_write_status().to_string();
     }
-    settle_connection();
+    connection_->settle();
   }
   {
     std::lock_guard lock(queue_mutex_);
@@ -260,13 +217,13 @@ void Writer::commit_group(std::vector<Pending>& group) {
   std::optional<std::string> unavailable;  // why the disk refused, if it did
 
   // One transaction around `requests`; fills in their statuses. Throws StorageError
-  // when BEGIN/COMMIT fails or SQLite abandoned the transaction (the Transaction's
-  // destructor then rolls back whatever SQLite left open).
+  // when BEGIN/COMMIT fails or the database abandoned the transaction (settle() then
+  // rolls back whatever is left open).
   auto attempt = [&](Pending* first, Pending* last) {
     const auto start = clock::now();
-    Transaction tx(db_, Transaction::Mode::immediate);
-    for (Pending* p = first; p != last; ++p) p->status = apply_in_savepoint(p->request);
-    tx.commit();
+    connection_->begin();
+    for (Pending* p = first; p != last; ++p) p->status = connection_->apply_in_savepoint(p->request);
+    connection_->commit();
     latencies.observe(std::chrono::duration<double, std::milli>(clock::now() - start).count());
     ++transactions;
   };
@@ -283,12 +240,12 @@ void Writer::commit_group(std::vector<Pending>& group) {
       // Queued before the store turned unwritable: fail fast, leave the disk alone.
       fail_all(begin, end, refused);
     } else {
-      settle_connection();
+      connection_->settle();
       try {
         attempt(begin, end);
       } catch (const StorageError& group_error) {
         ++failed_transactions;
-        settle_connection();
+        connection_->settle();
         const Status status = group_error.to_write_status();
         if (group.size() == 1 || status == errc::unavailable) {
           // A full or read-only disk fails the single retries too; don't hammer it.
@@ -301,7 +258,7 @@ void Writer::commit_group(std::vector<Pending>& group) {
               attempt(p, p + 1);
             } catch (const StorageError& error) {
               ++failed_transactions;
-              settle_connection();
+              connection_->settle();
               p->status = error.to_write_status();
               if (p->status == errc::unavailable) {
                 fail_all(p + 1, end, p->status);
@@ -337,66 +294,6 @@ void Writer::commit_group(std::vector<Pending>& group) {
       ++stats_.requests_failed;
     }
   }
-}
-
-Status Writer::apply_in_savepoint(const AppendRequest& request) {
-  try {
-    Savepoint savepoint(db_, "append_request");
-    Status status = apply(request);
-    if (status.ok()) {
-      savepoint.release();
-    } else {
-      savepoint.rollback();
-    }
-    return status;
-  } catch (const StorageError& error) {
-    // SQLite may abandon the whole transaction after some errors (I/O, out of memory);
-    // then the group cannot go on and must be retried request by request.
-    if (!db_.in_transaction()) throw;
-    return error.to_write_status();
-  }
-}
-
-Status Writer::apply(const AppendRequest& request) {
-  std::int64_t last_seq = 0;
-  {
-    auto session = db_.cached("SELECT status, last_seq FROM sessions WHERE id = ?1");
-    session->bind_text(1, request.session_id);
-    if (!session->step()) {
-      return {errc::not_found, "unknown session '" + request.session_id + "'"};
-    }
-    if (session->column_text(0) != "open") {
-      return {errc::session_ended, "session '" + request.session_id + "' is ended"};
-    }
-    last_seq = session->column_int64(1);
-  }
-  if (!request.events.empty() && request.events.front().seq != last_seq + 1) {
-    return {errc::bad_sequence, "session '" + request.session_id + "': expected seq " +
-                                    std::to_string(last_seq + 1) + ", got " +
-                                    std::to_string(request.events.front().seq)};
-  }
-  for (const EventRecord& event : request.events) {
-    auto insert = db_.cached(
-        "INSERT INTO events (session_id, seq, time_ms, kind, payload) VALUES (?1, ?2, ?3, ?4, ?5)");
-    insert->bind_text(1, request.session_id)
-        .bind_int64(2, event.seq)
-        .bind_int64(3, event.time_ms)
-        .bind_text(4, event.kind)
-        .bind_text(5, event.payload);
-    insert->run();
-  }
-  const std::int64_t new_last = request.events.empty() ? last_seq : request.events.back().seq;
-  if (request.end_at_ms) {
-    auto update = db_.cached(
-        "UPDATE sessions SET last_seq = ?2, status = 'ended', ended_at_ms = ?3 WHERE id = ?1");
-    update->bind_text(1, request.session_id).bind_int64(2, new_last).bind_int64(3, *request.end_at_ms);
-    update->run();
-  } else {
-    auto update = db_.cached("UPDATE sessions SET last_seq = ?2 WHERE id = ?1");
-    update->bind_text(1, request.session_id).bind_int64(2, new_last);
-    update->run();
-  }
-  return {};
 }
 
 }  // namespace d4gr::storage

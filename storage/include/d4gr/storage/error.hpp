@@ -1,12 +1,14 @@
 // d4gr/storage/error.hpp — how the storage room reports failure.
 //
-// The room: SQLite-backed durable storage for d4gr (sessions, the append-only
-// dialogue history, hashed tokens). Inside the room every SQLite failure becomes a
-// StorageError exception carrying the SQLite extended result code and message. At the
+// The room: durable storage for d4gr (sessions, the append-only dialogue history, hashed
+// tokens, domain documents) on SQLite or PostgreSQL. Inside the room every database
+// failure becomes a StorageError exception carrying the SQLite extended result code or the
+// PostgreSQL SQLSTATE, and the message. At the
 // public boundary (Store) expected outcomes are values: writes return a Status whose
 // errc says what happened (duplicate id, unknown session, wrong sequence number, queue
 // full ...), reads return std::optional / std::vector. A read throws StorageError only
-// when SQLite itself fails (I/O error, corruption), which no caller can fix by retrying.
+// when the database itself fails (I/O error, corruption; on PostgreSQL also a lost
+// connection, as unavailable).
 //
 // Storage faults are a state, not a bug: a full disk, a read-only file or file system,
 // or a failing write/fsync is errc::unavailable (retryable, HTTP 503 + Retry-After), and
@@ -20,6 +22,7 @@
 #include <iosfwd>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <system_error>
 
 namespace d4gr::storage {
@@ -37,8 +40,10 @@ enum class errc {
   schema_too_new,    // the database was written by a newer d4gr; refused
   io_error,          // any other SQLite failure: corruption, misuse ... (500)
   unavailable,       // the store cannot write now: disk full, read-only, write/fsync I/O
-                     // error. Retryable: HTTP 503 storage_unavailable with Retry-After.
+                     // error; on PostgreSQL also a lost connection or a read-only standby.
+                     // Retryable: HTTP 503 storage_unavailable with Retry-After.
                      // Reads keep working; writes resume by themselves (Store::health()).
+  not_supported,     // this backend cannot do it (backup_to on PostgreSQL: use pg_dump)
 };
 
 const std::error_category& storage_category() noexcept;
@@ -57,6 +62,16 @@ errc errc_from_sqlite(int sqlite_code) noexcept;
 // could not create or open a journal, WAL or -shm file, e.g. in a read-only directory).
 // On open or on a read, CANTOPEN stays io_error (a wrong path is not a transient fault).
 errc errc_from_sqlite_write(int sqlite_code) noexcept;
+// Maps a PostgreSQL SQLSTATE (five characters) to the closest errc. unavailable for the
+// states a retry later can cure: connection exceptions (08), insufficient resources (53:
+// disk full, out of memory, too many connections), operator intervention (57P01..57P05:
+// shutdown, crash, cannot connect now), read_only_sql_transaction (25006: a standby or
+// default_transaction_read_only) and system I/O errors (58); busy for lock and
+// serialization conflicts (55P03, 40001, 40P01) and a cancelled statement (57014);
+// already_exists / not_found / invalid_argument for unique, foreign key and other
+// integrity or data errors (23, 22); io_error for the rest. An empty SQLSTATE (a
+// client-side failure) is io_error; a lost connection is classified by the caller.
+errc errc_from_sqlstate(std::string_view sqlstate) noexcept;
 
 // The result of one storage operation: a code plus a human-readable message that
 // names the offending value ("expected seq 4, got 6"). Default-constructed = success.
@@ -85,10 +100,14 @@ std::ostream& operator<<(std::ostream& os, const Status& s);
 class StorageError : public std::runtime_error {
  public:
   StorageError(errc code, int sqlite_code, const std::string& message);
+  // A PostgreSQL failure: `sqlstate` is the server's SQLSTATE, empty for a client-side one.
+  static StorageError postgres(errc code, std::string sqlstate, const std::string& message);
 
   errc code() const noexcept { return code_; }
   // The SQLite extended result code, or 0 when the error did not come from SQLite.
   int sqlite_code() const noexcept { return sqlite_code_; }
+  // The PostgreSQL SQLSTATE, or empty when the error did not come from a PostgreSQL server.
+  const std::string& sqlstate() const noexcept { return sqlstate_; }
   Status to_status() const { return Status{code_, what()}; }
   // to_status() for a failed write: the code re-mapped with errc_from_sqlite_write.
   Status to_write_status() const;
@@ -96,6 +115,7 @@ class StorageError : public std::runtime_error {
  private:
   errc code_;
   int sqlite_code_;
+  std::string sqlstate_;
 };
 
 }  // namespace d4gr::storage

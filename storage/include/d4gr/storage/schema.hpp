@@ -8,8 +8,15 @@
 // than this build knows is refused (errc::schema_too_new): an old binary must not write
 // into a layout it does not understand.
 //
-// To change the schema, append a Migration with the next version; never edit a
-// released one.
+// PostgreSQL has its own list with the same version numbers and meaning (the same
+// tables, columns and rules in PostgreSQL's dialect: BIGINT, COLLATE "C" on keys so rows
+// sort byte-wise as on SQLite, PL/pgSQL triggers), recorded in a `schema_version` table
+// (version, name, applied_at); its migrate() holds a transaction-scoped advisory lock,
+// so two processes starting on one database cannot both migrate, and DDL is
+// transactional there, so a failed migration leaves nothing behind.
+//
+// To change the schema, append a Migration with the next version to BOTH lists; never
+// edit a released one.
 #pragma once
 
 #include <span>
@@ -18,6 +25,8 @@
 #include "d4gr/storage/sqlite.hpp"
 
 namespace d4gr::storage {
+
+class PgConnection;
 
 struct Migration {
   int version;
@@ -37,5 +46,12 @@ int migrate(Database& db);
 // Brings `db` up to `target_version` only (for tests and tools that need a database as an
 // older d4gr left it). A no-op when the file is already at or above it.
 int migrate_to(Database& db, int target_version);
+
+// ---- PostgreSQL (the tables go into the first schema of the connection's search_path) ----
+std::span<const Migration> postgres_migrations() noexcept;
+// max(version) of `schema_version`; 0 when there is no such table yet.
+int schema_version(PgConnection& db);
+int migrate(PgConnection& db);
+int migrate_to(PgConnection& db, int target_version);
 
 }  // namespace d4gr::storage

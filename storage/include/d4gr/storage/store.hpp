@@ -1,10 +1,26 @@
 // d4gr/storage/store.hpp — the storage room's public face: d4gr's durable state.
 //
-// One SQLite file holds the sessions, every session's append-only dialogue history
-// (events), and the hashed bearer tokens. The product rule it serves: every input and
-// output of a session is appended, in order, with a sequence number, BEFORE it is
-// acknowledged, and a restarted server restores the open sessions by replaying their
-// events (open_sessions() + all_events()).
+// One database holds the sessions, every session's append-only dialogue history
+// (events), the hashed bearer tokens and the domain documents. The product rule it
+// serves: every input and output of a session is appended, in order, with a sequence
+// number, BEFORE it is acknowledged, and a restarted server restores the open sessions
+// by replaying their events (open_sessions() + all_events()).
+//
+// Two backends, one semantics, chosen by the location given to open():
+//   a path                       SQLite, embedded (the default): one file, WAL,
+//                                synchronous=FULL.
+//   postgresql://... postgres:// PostgreSQL through libpq: a libpq connection URL, e.g.
+//                                postgresql://d4gr@db.example:5432/d4gr?sslmode=require
+//                                (the tables live in the first schema of search_path:
+//                                ...?options=-csearch_path%3Dd4gr). COMMIT returns once
+//                                PostgreSQL has flushed it (fsync, synchronous_commit;
+//                                the store turns synchronous_commit=off back on).
+// Both: seq exactly last_seq+1.. (the events PRIMARY KEY (session_id, seq) is the last
+// guard), group commit through one writer, the callback only after COMMIT, versioned
+// migrations, health() and the probe. What differs: backup_to() and the WAL
+// checkpoint() are SQLite's (see below); on PostgreSQL a lost connection or a read-only
+// server (a standby, default_transaction_read_only) is a fault like a full disk, and
+// reads throw StorageError (unavailable) while the server cannot be reached.
 //
 // Threads. A Store is safe to use from any number of threads. Writes of events go
 // through one writer thread with group commit (writer.hpp): append() never blocks the
@@ -12,11 +28,13 @@
 // (journal_mode=WAL, synchronous=FULL: a committed transaction survives a crash or a
 // power cut). The rare synchronous writes (sessions, tokens) share the same write
 // connection. Reads use a small pool of their own connections and see the last
-// committed state, concurrently with the writer.
+// committed state, concurrently with the writer. (SQLite: the durable guarantee is
+// journal_mode=WAL + synchronous=FULL; PostgreSQL: the server's WAL flush at COMMIT.)
 //
 // Errors. Writes return a Status (error.hpp). Reads return values and throw
-// StorageError only when SQLite itself fails. open() throws StorageError: a file that
-// cannot be opened, or whose schema is newer than this build (errc::schema_too_new).
+// StorageError only when the database itself fails. open() throws StorageError: a file
+// that cannot be opened, a PostgreSQL server that cannot be reached (unavailable), or a
+// schema newer than this build (errc::schema_too_new).
 //
 // Faults. A full disk, a read-only file or file system, a failing write or fsync is a
 // state, not a bug: the write that hit it fails with errc::unavailable (the server
@@ -24,13 +42,14 @@
 // While so, every write (append, create_session, tokens, domain documents, end_session)
 // fails fast with unavailable — append() RETURNS it and its callback never runs — and a
 // background probe on the writer thread tries a tiny real write every probe_interval
-// once min_free_bytes are free; when it commits, health() is writable again and writes
-// resume by themselves. Reads keep working throughout. No request is ever acknowledged
+// once min_free_bytes are free (SQLite) or after reconnecting (PostgreSQL); when it
+// commits, health() is writable again and writes resume by themselves. Reads keep working throughout. No request is ever acknowledged
 // (ok) unless its transaction committed; a failed COMMIT is rolled back and every request
 // in it is called back with the failure. See writer.hpp for the details.
 //
 // Read-only at open. A database that opens only read-only (a read-only mount, a
-// read-only file) with the current schema opens anyway: reads work, health() is not
+// read-only file; on PostgreSQL a standby or a read-only default) with the current
+// schema opens anyway: reads work, health() is not
 // writable ("database is read-only: ..."). If migrations are pending, open() throws
 // StorageError (unavailable, "... is read-only ... needs schema migrations ..."). On a
 // read-only file system the store stays read-only until restart (the file is read as
@@ -44,7 +63,8 @@
 //
 // Lifetime. stop() (also run by the destructor) drains the queue — everything accepted
 // is committed and called back — and joins the writer thread. On a graceful shutdown
-// the server then calls checkpoint() to fold the WAL into the main file.
+// the server then calls checkpoint() to fold the WAL into the main file (SQLite; a
+// no-op on PostgreSQL, which checkpoints by itself).
 #pragma once
 
 #include <chrono>
@@ -62,7 +82,9 @@
 namespace d4gr::storage {
 
 struct StoreOptions {
-  std::chrono::milliseconds busy_timeout{5000};  // PRAGMA busy_timeout on every connection
+  // SQLite: PRAGMA busy_timeout on every connection. PostgreSQL: lock_timeout of the
+  // write connection (a lock held elsewhere, e.g. another process appending).
+  std::chrono::milliseconds busy_timeout{5000};
   std::size_t queue_capacity = 4096;  // append requests waiting; beyond this: errc::busy
   std::size_t max_batch = 512;        // requests per group transaction (1 = no grouping)
   std::size_t reader_connections = 2;
@@ -70,24 +92,29 @@ struct StoreOptions {
   // While unwritable: the probe's period, and the free space it waits for first
   // (hysteresis, so a still-full disk does not flap between writable and not).
   std::chrono::milliseconds probe_interval{500};
-  std::uint64_t min_free_bytes = 1024 * 1024;
+  std::uint64_t min_free_bytes = 1024 * 1024;  // SQLite only (statvfs beside the file)
 };
 
 // What the open database actually runs with (for /readyz, logs and tests).
 struct StoreInfo {
-  std::string path;
+  std::string backend;         // "sqlite" or "postgresql"
+  std::string path;            // the file, or the URL with any password as ***
   int schema_version = 0;
-  std::string journal_mode;    // "wal"
-  int synchronous = 0;         // 2 = FULL
-  bool foreign_keys = false;   // on the write connection
-  std::int64_t busy_timeout_ms = 0;
+  std::string journal_mode;    // "wal"; PostgreSQL: "postgresql"
+  // 2 = FULL. PostgreSQL: 2 when fsync is on and synchronous_commit is not off.
+  int synchronous = 0;
+  bool foreign_keys = false;   // on the write connection (always on PostgreSQL)
+  std::int64_t busy_timeout_ms = 0;  // PostgreSQL: the write connection's lock_timeout
+  int server_version = 0;      // PostgreSQL's server_version_num, e.g. 150018; 0 on SQLite
 };
 
 class Store {
  public:
-  // Opens (creating if missing) the database at `path`, sets the pragmas, applies the
-  // pending migrations and starts the writer. Throws StorageError.
-  static Store open(const std::string& path, StoreOptions options = {});
+  // Opens the database at `location` — a file path (SQLite, created if missing) or a
+  // postgresql:// / postgres:// URL (the database must exist; the tables are created) —
+  // configures it, applies the pending migrations and starts the writer. Throws
+  // StorageError.
+  static Store open(const std::string& location, StoreOptions options = {});
 
   Store(Store&& other) noexcept;
   Store& operator=(Store&& other) noexcept;
@@ -150,9 +177,11 @@ class Store {
   // Writes a consistent copy of the live database to `path` with the SQLite online
   // backup API (the server keeps running). The copy is written beside `path` and
   // renamed over it when complete, so `path` is never a half-written file.
+  // PostgreSQL: errc::not_supported (back it up with pg_dump / pg_basebackup).
   Status backup_to(const std::string& path) const;
   // PRAGMA wal_checkpoint(TRUNCATE): copies the WAL into the main file and empties it.
-  // busy when readers or writers kept it from completing.
+  // busy when readers or writers kept it from completing. PostgreSQL: ok, nothing to do
+  // (the server checkpoints by itself; a CHECKPOINT would need superuser rights).
   Status checkpoint();
   WriterStats writer_stats() const;
   // Whether writes are possible now, why not, and since when (thread-safe, cheap: for

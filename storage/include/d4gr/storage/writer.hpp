@@ -1,21 +1,30 @@
-// d4gr/storage/writer.hpp — the single writer with group commit.
+// d4gr/storage/writer.hpp — the single writer with group commit, for either backend.
 //
 // Used by Store; the rest of d4gr calls Store::append. One Writer owns the one write
-// connection and one thread. Callers enqueue AppendRequests (a batch of events for one
-// session) into a bounded queue and return at once; the writer thread takes everything
-// queued (up to max_batch requests) and applies it in ONE transaction:
+// connection (a WriteConnection: SQLite or PostgreSQL) and one thread. Callers enqueue
+// AppendRequests (a batch of events for one session) into a bounded queue and return at
+// once; the writer thread takes everything queued (up to max_batch requests) and applies
+// it in ONE transaction:
 //
-//   BEGIN IMMEDIATE
+//   BEGIN (IMMEDIATE on SQLite)
 //     SAVEPOINT request; check + insert request 1; RELEASE (or ROLLBACK TO on failure)
 //     SAVEPOINT request; check + insert request 2; RELEASE ...
-//   COMMIT                       -- with synchronous=FULL: durable once this returns
+//   COMMIT                       -- durable once this returns (SQLite synchronous=FULL;
+//                                   PostgreSQL fsync + synchronous_commit)
 //   callback(status) for each request, in queue order, on the writer thread
 //
 // So N concurrent sessions cost one fsync per group, not one per append, and a request
 // that fails its checks (wrong seq, unknown or ended session) is rolled back alone
 // without poisoning the others. If BEGIN or COMMIT itself fails, the group is retried
 // one request per transaction, so only the requests that really cannot be written fail
-// (not when the failure is errc::unavailable: see Faults below).
+// (not when the failure is errc::unavailable: see Faults below). A COMMIT whose outcome
+// is unknown (the PostgreSQL connection died during it) fails its requests: they were
+// never acknowledged, and may or may not be in the log.
+//
+// Faults. A write that fails with errc::unavailable (full disk, read-only database, lost
+// PostgreSQL connection, standby server) turns the writer unwritable: append() and write()
+// fail fast, and every probe_interval the thread calls WriteConnection::probe() — a tiny
+// real write, reconnecting first when needed — until one commits; then writes resume.
 //
 // A full queue makes append() return errc::busy immediately: the caller's thread never
 // blocks on storage (the server answers 503). Callbacks run on the writer thread and
@@ -30,6 +39,7 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -38,7 +48,6 @@
 
 #include "d4gr/storage/error.hpp"
 #include "d4gr/storage/records.hpp"
-#include "d4gr/storage/sqlite.hpp"
 
 namespace d4gr::storage {
 
@@ -86,10 +95,8 @@ struct WriterStats {
 struct WriterOptions {
   std::size_t queue_capacity = 4096;  // requests waiting; beyond this append() is busy
   std::size_t max_batch = 512;        // requests per group transaction (1 = no grouping)
-  // While unwritable: how often the probe tries a write, and the free space (statvfs
-  // f_bavail of the database's directory) it needs before it tries.
+  // While unwritable: how often the probe tries a write.
   std::chrono::milliseconds probe_interval{500};
-  std::uint64_t min_free_bytes = 1024 * 1024;
 };
 
 // Whether the store can write now (thread-safe snapshot; Store::health()).
@@ -106,17 +113,33 @@ struct StoreHealth {
   std::uint64_t transitions = 0;  // writable -> unwritable changes since open
 };
 
-// Opens a fresh, configured write connection to the same file; used by the probe when
-// the current one is read-only. Throws StorageError.
-using ConnectionFactory = std::function<Database()>;
+// A backend's write connection as the writer drives it. Every call is made under the
+// writer's connection lock, from one thread at a time; failures throw StorageError.
+class WriteConnection {
+ public:
+  virtual ~WriteConnection() = default;
+  // Opens the group transaction.
+  virtual void begin() = 0;
+  // Checks and applies one request inside a savepoint of the open transaction: ok, or
+  // the request's own failure with its work undone (the transaction goes on). Throws
+  // StorageError when the transaction itself is lost; the group then fails or is retried.
+  virtual Status apply_in_savepoint(const AppendRequest& request) = 0;
+  // Commits; returns only once the transaction is durable.
+  virtual void commit() = 0;
+  // Rolls back whatever a failure left open, so the connection stays usable.
+  virtual void settle() noexcept = 0;
+  // While unwritable: reconnect or reopen if needed, check the preconditions (free
+  // space), and commit one tiny real write. Throws StorageError while that fails.
+  virtual void probe() = 0;
+};
 
 class Writer {
  public:
   // Takes the (configured, migrated) write connection and starts the writer thread.
   // With `unwritable_reason` set the writer starts unwritable (a read-only database at
-  // open) and probes; `reopen` (optional) replaces a read-only connection for a probe.
-  Writer(Database db, WriterOptions options, std::optional<std::string> unwritable_reason = {},
-         ConnectionFactory reopen = {});
+  // open) and probes.
+  Writer(std::unique_ptr<WriteConnection> connection, WriterOptions options,
+         std::optional<std::string> unwritable_reason = {});
   ~Writer();  // stop()
   Writer(const Writer&) = delete;
   Writer& operator=(const Writer&) = delete;
@@ -134,30 +157,31 @@ class Writer {
   WriterStats stats() const;
   StoreHealth health() const;
 
-  // Runs `f(Database&)` on the write connection on the calling thread, serialised with
-  // the group transactions (for reads of connection state and checkpoints; for writes
-  // use write()).
+  // Runs `f()` on the calling thread, serialised with the group transactions: the
+  // backend's own use of its write connection (connection state, checkpoints; for
+  // writes use write()).
   template <class F>
   decltype(auto) exclusive(F&& f) {
     std::lock_guard lock(db_mutex_);
-    return std::forward<F>(f)(db_);
+    return std::forward<F>(f)();
   }
 
-  // A synchronous write (sessions, tokens, domain documents): `f(Database&)` returns a
-  // Status and may throw StorageError (mapped with to_write_status()). Fails fast with
-  // unavailable while unwritable; an unavailable outcome turns the writer unwritable.
+  // A synchronous write (sessions, tokens, domain documents) on the write connection:
+  // `f()` returns a Status and may throw StorageError (mapped with to_write_status()).
+  // Fails fast with unavailable while unwritable; an unavailable outcome turns the
+  // writer unwritable.
   template <class F>
   Status write(F&& f) {
     std::lock_guard lock(db_mutex_);
     if (Status refused = refuse_if_unwritable(); !refused.ok()) return refused;
     Status status;
     try {
-      settle_connection();
-      status = std::forward<F>(f)(db_);
+      connection_->settle();
+      status = std::forward<F>(f)();
     } catch (const StorageError& error) {
       status = error.to_write_status();
     }
-    settle_connection();
+    connection_->settle();
     if (status == errc::unavailable) mark_unwritable(status.to_string());
     return status;
   }
@@ -171,21 +195,14 @@ class Writer {
 
   void run();
   void commit_group(std::vector<Pending>& group);
-  Status apply_in_savepoint(const AppendRequest& request);
-  Status apply(const AppendRequest& request);
   void probe();
-  // Rolls back a transaction a failed statement left open, so the connection stays
-  // usable (SQLite ends some transactions itself on SQLITE_FULL / IOERR, not all).
-  // Caller holds db_mutex_.
-  void settle_connection() noexcept;
   Status refuse_if_unwritable() const;
   void mark_unwritable(const std::string& reason);
 
   WriterOptions options_;
-  ConnectionFactory reopen_;
 
-  mutable std::mutex db_mutex_;  // guards db_
-  Database db_;
+  mutable std::mutex db_mutex_;  // guards connection_ (and the backend's use of it)
+  std::unique_ptr<WriteConnection> connection_;
 
   // Guards queue_, stopping_, stats_, health_, next_probe_. Lock order: db_mutex_ first.
   mutable std::mutex queue_mutex_;
