@@ -6,12 +6,13 @@
 
 #include "d4gr/storage/sha256.hpp"
 #include "d4gr/storage/store.hpp"
-#include "temp_dir.hpp"
+#include "backends.hpp"
 
 namespace d4gr::storage {
 namespace {
 
-using test::TempDir;
+using test::Backend;
+using test::TestDatabase;
 
 const std::string v1 = R"({"name":"kitchen","goals":["tea"]})";
 const std::string v2 = R"({"name":"kitchen","goals":["tea","coffee"]})";
@@ -27,9 +28,15 @@ SessionRecord make_session(const std::string& id, std::optional<std::string> sha
   return s;
 }
 
-TEST(DomainDocuments, StoredByContentAndIdempotent) {
-  TempDir dir;
-  Store store = Store::open(dir.file("d4gr.db"));
+class DomainDocuments : public ::testing::TestWithParam<Backend> {
+ protected:
+  DomainDocuments() : db_(GetParam()) {}
+  TestDatabase db_;
+};
+D4GR_ON_BOTH_BACKENDS(DomainDocuments);
+
+TEST_P(DomainDocuments, StoredByContentAndIdempotent) {
+  Store store = Store::open(db_.location());
   EXPECT_FALSE(store.get_domain_document(sha256_hex(v1)).has_value());
   ASSERT_TRUE(store.put_domain_document("kitchen", sha256_hex(v1), v1, 10).ok());
   ASSERT_TRUE(store.put_domain_document("kitchen", sha256_hex(v2), v2, 20).ok());
@@ -41,9 +48,8 @@ TEST(DomainDocuments, StoredByContentAndIdempotent) {
   EXPECT_EQ(store.get_domain_document(sha256_hex(v1)), v1);
 }
 
-TEST(DomainDocuments, TheAddressMustBeTheContentsSha256) {
-  TempDir dir;
-  Store store = Store::open(dir.file("d4gr.db"));
+TEST_P(DomainDocuments, TheAddressMustBeTheContentsSha256) {
+  Store store = Store::open(db_.location());
   const Status wrong = store.put_domain_document("kitchen", sha256_hex(v2), v1, 10);
   EXPECT_EQ(wrong.code(), errc::invalid_argument) << wrong;
   EXPECT_FALSE(store.get_domain_document(sha256_hex(v2)).has_value());
@@ -54,9 +60,8 @@ TEST(DomainDocuments, TheAddressMustBeTheContentsSha256) {
   EXPECT_EQ(store.put_domain_document("", sha256_hex(v1), v1, 10).code(), errc::invalid_argument);
 }
 
-TEST(DomainDocuments, ASessionKeepsTheExactDocumentItStartedWithAcrossRestarts) {
-  TempDir dir;
-  const std::string path = dir.file("d4gr.db");
+TEST_P(DomainDocuments, ASessionKeepsTheExactDocumentItStartedWithAcrossRestarts) {
+  const std::string path = db_.location();
   {
     Store store = Store::open(path);
     ASSERT_TRUE(store.put_domain_document("kitchen", sha256_hex(v1), v1, 10).ok());
@@ -85,9 +90,8 @@ TEST(DomainDocuments, ASessionKeepsTheExactDocumentItStartedWithAcrossRestarts) 
             2);
 }
 
-TEST(DomainDocuments, ASessionCannotNameAMissingOrMalformedDocument) {
-  TempDir dir;
-  Store store = Store::open(dir.file("d4gr.db"));
+TEST_P(DomainDocuments, ASessionCannotNameAMissingOrMalformedDocument) {
+  Store store = Store::open(db_.location());
   const Status missing = store.create_session(make_session("s1", sha256_hex(v1)));
   EXPECT_EQ(missing.code(), errc::not_found) << missing;
   EXPECT_NE(missing.message().find("put_domain_document"), std::string::npos) << missing;

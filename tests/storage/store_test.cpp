@@ -1,4 +1,5 @@
-// Store: sessions, the append-only history, tokens, durability, backup.
+// Store: sessions, the append-only history, tokens, durability (on both backends);
+// backup and the WAL checkpoint (SQLite's).
 #include "d4gr/storage/store.hpp"
 
 #include <gtest/gtest.h>
@@ -13,12 +14,15 @@
 
 #include "d4gr/storage/sha256.hpp"
 #include "d4gr/storage/sqlite.hpp"
+#include "backends.hpp"
 #include "temp_dir.hpp"
 
 namespace d4gr::storage {
 namespace {
 
+using test::Backend;
 using test::TempDir;
+using test::TestDatabase;
 
 SessionRecord make_session(const std::string& id, const std::string& user, std::int64_t created) {
   SessionRecord s;
@@ -49,9 +53,20 @@ std::vector<std::int64_t> seqs(const std::vector<EventRecord>& events) {
   return out;
 }
 
-class StoreTest : public ::testing::Test {
+class StoreTest : public ::testing::TestWithParam<Backend> {
  protected:
-  StoreTest() : path_(dir_.file("d4gr.db")), store_(Store::open(path_)) {}
+  StoreTest() : db_(GetParam()), path_(db_.location()), store_(Store::open(path_)) {}
+
+  TestDatabase db_;
+  std::string path_;
+  Store store_;
+};
+D4GR_ON_BOTH_BACKENDS(StoreTest);
+
+// Backup and checkpoint are SQLite's (PostgreSQL: pg_dump, and its own checkpoints).
+class SqliteStoreTest : public ::testing::Test {
+ protected:
+  SqliteStoreTest() : path_(dir_.file("d4gr.db")), store_(Store::open(path_)) {}
 
   TempDir dir_;
   std::string path_;
@@ -60,7 +75,7 @@ class StoreTest : public ::testing::Test {
 
 // ---- sessions -------------------------------------------------------------------
 
-TEST_F(StoreTest, CreateAndGetSession) {
+TEST_P(StoreTest, CreateAndGetSession) {
   const SessionRecord s = make_session("s1", "alice", 100);
   ASSERT_TRUE(store_.create_session(s).ok());
   const auto got = store_.get_session("s1");
@@ -74,14 +89,14 @@ TEST_F(StoreTest, CreateAndGetSession) {
   EXPECT_FALSE(store_.get_session("s2")->sensor_reliability.has_value());
 }
 
-TEST_F(StoreTest, DuplicateSessionFailsCleanly) {
+TEST_P(StoreTest, DuplicateSessionFailsCleanly) {
   ASSERT_TRUE(store_.create_session(make_session("s1", "alice", 100)).ok());
   const Status again = store_.create_session(make_session("s1", "bob", 200));
   EXPECT_EQ(again, errc::already_exists) << again;
   EXPECT_EQ(store_.get_session("s1")->user_id, "alice");  // unchanged
 }
 
-TEST_F(StoreTest, InvalidSessionsAreRejected) {
+TEST_P(StoreTest, InvalidSessionsAreRejected) {
   EXPECT_EQ(store_.create_session(make_session("", "alice", 1)), errc::invalid_argument);
   EXPECT_EQ(store_.create_session(make_session("s", "", 1)), errc::invalid_argument);
   SessionRecord ended = make_session("s", "alice", 1);
@@ -90,7 +105,7 @@ TEST_F(StoreTest, InvalidSessionsAreRejected) {
   EXPECT_TRUE(store_.list_sessions({}).empty());
 }
 
-TEST_F(StoreTest, ListSessionsFiltersAndPages) {
+TEST_P(StoreTest, ListSessionsFiltersAndPages) {
   ASSERT_TRUE(store_.create_session(make_session("a1", "alice", 1)).ok());
   ASSERT_TRUE(store_.create_session(make_session("b1", "bob", 2)).ok());
   ASSERT_TRUE(store_.create_session(make_session("a2", "alice", 3)).ok());
@@ -129,7 +144,7 @@ TEST_F(StoreTest, ListSessionsFiltersAndPages) {
   EXPECT_TRUE(store_.list_sessions(page).empty());
 }
 
-TEST_F(StoreTest, EndSession) {
+TEST_P(StoreTest, EndSession) {
   ASSERT_TRUE(store_.create_session(make_session("s1", "alice", 1)).ok());
   ASSERT_TRUE(store_.create_session(make_session("s2", "alice", 2)).ok());
   EXPECT_EQ(store_.count_open_sessions_for_user("alice"), 2);
@@ -152,7 +167,7 @@ TEST_F(StoreTest, EndSession) {
 
 // ---- the history ------------------------------------------------------------------
 
-TEST_F(StoreTest, AppendAndPageThroughHistory) {
+TEST_P(StoreTest, AppendAndPageThroughHistory) {
   ASSERT_TRUE(store_.create_session(make_session("s1", "alice", 1)).ok());
   ASSERT_TRUE(store_.create_session(make_session("s2", "bob", 2)).ok());
   ASSERT_TRUE(store_.append_sync({"s1", make_events(1, 3), {}}).ok());
@@ -179,17 +194,17 @@ TEST_F(StoreTest, AppendAndPageThroughHistory) {
   EXPECT_EQ(seqs(store_.all_events("s2")), (std::vector<std::int64_t>{1, 2}));
 }
 
-TEST_F(StoreTest, HistoryLimitIsClampedToMaxPage) {
+TEST_P(StoreTest, HistoryLimitIsClampedToMaxPage) {
   StoreOptions options;
   options.max_page = 3;
-  Store store = Store::open(dir_.file("small-pages.db"), options);
+  Store store = Store::open(db_.location("small_pages"), options);
   ASSERT_TRUE(store.create_session(make_session("s1", "alice", 1)).ok());
   ASSERT_TRUE(store.append_sync({"s1", make_events(1, 5), {}}).ok());
   EXPECT_EQ(store.history("s1", 0, 1000).size(), 3U);
   EXPECT_EQ(store.all_events("s1").size(), 5U);  // replay is never paged
 }
 
-TEST_F(StoreTest, NonConsecutiveSequenceIsRejectedAndNothingWritten) {
+TEST_P(StoreTest, NonConsecutiveSequenceIsRejectedAndNothingWritten) {
   ASSERT_TRUE(store_.create_session(make_session("s1", "alice", 1)).ok());
   ASSERT_TRUE(store_.append_sync({"s1", make_events(1, 2), {}}).ok());
 
@@ -216,7 +231,7 @@ TEST_F(StoreTest, NonConsecutiveSequenceIsRejectedAndNothingWritten) {
   EXPECT_TRUE(store_.append_sync({"s1", make_events(3, 1), {}}).ok());
 }
 
-TEST_F(StoreTest, AppendToUnknownOrEndedSessionFails) {
+TEST_P(StoreTest, AppendToUnknownOrEndedSessionFails) {
   EXPECT_EQ(store_.append_sync({"ghost", make_events(1, 1), {}}), errc::not_found);
   ASSERT_TRUE(store_.create_session(make_session("s1", "alice", 1)).ok());
   ASSERT_TRUE(store_.end_session("s1", 5).ok());
@@ -226,7 +241,7 @@ TEST_F(StoreTest, AppendToUnknownOrEndedSessionFails) {
   EXPECT_EQ(store_.append_sync({"s1", {}, {}}), errc::invalid_argument);
 }
 
-TEST_F(StoreTest, AppendCanEndTheSessionAtomically) {
+TEST_P(StoreTest, AppendCanEndTheSessionAtomically) {
   ASSERT_TRUE(store_.create_session(make_session("s1", "alice", 1)).ok());
   ASSERT_TRUE(store_.append_sync({"s1", make_events(1, 2), 500}).ok());
   const auto s = store_.get_session("s1");
@@ -239,9 +254,12 @@ TEST_F(StoreTest, AppendCanEndTheSessionAtomically) {
 
 // ---- durability -------------------------------------------------------------------
 
-TEST(StoreDurability, AppendSyncSurvivesReopen) {
-  TempDir dir;
-  const std::string path = dir.file("d4gr.db");
+class StoreDurability : public ::testing::TestWithParam<Backend> {};
+D4GR_ON_BOTH_BACKENDS(StoreDurability);
+
+TEST_P(StoreDurability, AppendSyncSurvivesReopen) {
+  TestDatabase db(GetParam());
+  const std::string path = db.location();
   {
     Store store = Store::open(path);
     ASSERT_TRUE(store.create_session(make_session("s1", "alice", 1)).ok());
@@ -253,9 +271,9 @@ TEST(StoreDurability, AppendSyncSurvivesReopen) {
   ASSERT_EQ(fresh.open_sessions().size(), 1U);
 }
 
-TEST(StoreDurability, AcknowledgedAppendSurvivesAProcessCrash) {
-  TempDir dir;
-  const std::string path = dir.file("d4gr.db");
+TEST_P(StoreDurability, AcknowledgedAppendSurvivesAProcessCrash) {
+  TestDatabase db(GetParam());
+  const std::string path = db.location();
   const pid_t child = ::fork();
   ASSERT_GE(child, 0);
   if (child == 0) {
@@ -299,7 +317,7 @@ TokenRecord make_token(const std::string& id, const std::string& secret, TokenSc
   return t;
 }
 
-TEST_F(StoreTest, TokensAreFoundByHashWithTheirUsers) {
+TEST_P(StoreTest, TokensAreFoundByHashWithTheirUsers) {
   ASSERT_TRUE(store_.create_token(make_token("adm", "secret-admin", TokenScope::admin, {})).ok());
   ASSERT_TRUE(store_.create_token(make_token("dev", "secret-dev", TokenScope::device, {"alice"})).ok());
   ASSERT_TRUE(store_.create_token(
@@ -332,17 +350,20 @@ TEST_F(StoreTest, TokensAreFoundByHashWithTheirUsers) {
   EXPECT_EQ(all[1].user_ids, (std::vector<std::string>{"alice", "carol"}));
 }
 
-TEST_F(StoreTest, SecretsAreNeverWrittenToTheFile) {
+TEST_P(StoreTest, SecretsAreNeverWrittenToTheFile) {
   ASSERT_TRUE(store_.create_token(make_token("dev", "very-secret-token-xyz", TokenScope::device,
                                              {"alice"})).ok());
-  Database raw(path_, OpenMode::read_write);
-  EXPECT_EQ(raw.query_int64("SELECT count(*) FROM tokens WHERE hash = '" +
-                            sha256_hex("very-secret-token-xyz") + "'"), 1);
-  EXPECT_EQ(raw.query_int64("SELECT count(*) FROM tokens WHERE instr(hash || label || id, "
-                            "'very-secret') > 0"), 0);
+  // (The hash is ours, hex only: safe to write into the test's SQL.)
+  const std::string by_hash =
+      "SELECT count(*) FROM tokens WHERE hash = '" + sha256_hex("very-secret-token-xyz") + "'";
+  EXPECT_EQ(db_.query_int64("d4gr", by_hash, by_hash), 1);
+  EXPECT_EQ(db_.query_int64(
+                "d4gr", "SELECT count(*) FROM tokens WHERE instr(hash || label || id, 'very-secret') > 0",
+                "SELECT count(*) FROM tokens WHERE strpos(hash || label || id, 'very-secret') > 0"),
+            0);
 }
 
-TEST_F(StoreTest, InvalidTokensAreRejected) {
+TEST_P(StoreTest, InvalidTokensAreRejected) {
   EXPECT_EQ(store_.create_token(make_token("d", "s1", TokenScope::device, {})), errc::invalid_argument);
   EXPECT_EQ(store_.create_token(make_token("d", "s1", TokenScope::device, {"a", "b"})),
             errc::invalid_argument);
@@ -360,7 +381,7 @@ TEST_F(StoreTest, InvalidTokensAreRejected) {
   EXPECT_EQ(store_.list_tokens().size(), 1U);
 }
 
-TEST_F(StoreTest, RevokeToken) {
+TEST_P(StoreTest, RevokeToken) {
   ASSERT_TRUE(store_.create_token(make_token("dev", "s", TokenScope::device, {"alice"})).ok());
   EXPECT_TRUE(store_.revoke_token("dev", 500).ok());
   auto token = store_.find_token_by_hash(sha256_hex("s"));
@@ -374,7 +395,7 @@ TEST_F(StoreTest, RevokeToken) {
 
 // ---- backup and checkpoint ----------------------------------------------------------
 
-TEST_F(StoreTest, BackupOpensWithTheSameRows) {
+TEST_F(SqliteStoreTest, BackupOpensWithTheSameRows) {
   ASSERT_TRUE(store_.create_session(make_session("s1", "alice", 1)).ok());
   ASSERT_TRUE(store_.create_session(make_session("s2", "bob", 2)).ok());
   ASSERT_TRUE(store_.append_sync({"s1", make_events(1, 20), {}}).ok());
@@ -395,7 +416,7 @@ TEST_F(StoreTest, BackupOpensWithTheSameRows) {
   EXPECT_EQ(copy.list_tokens(), store_.list_tokens());
 }
 
-TEST_F(StoreTest, BackupWhileWritingIsConsistent) {
+TEST_F(SqliteStoreTest, BackupWhileWritingIsConsistent) {
   ASSERT_TRUE(store_.create_session(make_session("s1", "alice", 1)).ok());
   std::atomic<bool> done{false};
   std::thread writer([&] {
@@ -422,12 +443,12 @@ TEST_F(StoreTest, BackupWhileWritingIsConsistent) {
   EXPECT_EQ(store_.get_session("s1")->last_seq, 300);
 }
 
-TEST_F(StoreTest, BackupToAnUnwritablePlaceFailsCleanly) {
+TEST_F(SqliteStoreTest, BackupToAnUnwritablePlaceFailsCleanly) {
   const Status status = store_.backup_to(dir_.file("no/such/dir/backup.db"));
   EXPECT_FALSE(status.ok());
 }
 
-TEST_F(StoreTest, CheckpointTruncatesTheWal) {
+TEST_F(SqliteStoreTest, CheckpointTruncatesTheWal) {
   ASSERT_TRUE(store_.create_session(make_session("s1", "alice", 1)).ok());
   ASSERT_TRUE(store_.append_sync({"s1", make_events(1, 50), {}}).ok());
   ASSERT_GT(std::filesystem::file_size(path_ + "-wal"), 0U);
@@ -435,6 +456,19 @@ TEST_F(StoreTest, CheckpointTruncatesTheWal) {
   ASSERT_TRUE(status.ok()) << status;
   EXPECT_EQ(std::filesystem::file_size(path_ + "-wal"), 0U);
   EXPECT_EQ(store_.all_events("s1").size(), 50U);
+}
+
+TEST(PostgreSQLStore, BackupIsNotSupportedAndCheckpointIsANoOp) {
+  TestDatabase db(Backend::postgresql);
+  Store store = Store::open(db.location());
+  ASSERT_TRUE(store.create_session(make_session("s1", "alice", 1)).ok());
+  TempDir dir;
+  const Status backup = store.backup_to(dir.file("backup.db"));
+  EXPECT_EQ(backup, errc::not_supported) << backup;
+  EXPECT_NE(backup.message().find("pg_dump"), std::string::npos) << backup;
+  EXPECT_FALSE(std::filesystem::exists(dir.file("backup.db")));
+  EXPECT_TRUE(store.checkpoint().ok());
+  EXPECT_TRUE(store.get_session("s1").has_value());
 }
 
 }  // namespace

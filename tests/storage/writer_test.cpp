@@ -1,4 +1,5 @@
-// The single writer: group commit, isolation of failed requests, the bounded queue.
+// The single writer: group commit, isolation of failed requests, the bounded queue —
+// on both backends.
 #include <gtest/gtest.h>
 #include <stdlib.h>
 
@@ -12,12 +13,13 @@
 
 #include "d4gr/storage/sqlite.hpp"
 #include "d4gr/storage/store.hpp"
-#include "temp_dir.hpp"
+#include "backends.hpp"
 
 namespace d4gr::storage {
 namespace {
 
-using test::TempDir;
+using test::Backend;
+using test::TestDatabase;
 
 SessionRecord make_session(const std::string& id) {
   SessionRecord s;
@@ -67,24 +69,17 @@ class Completions {
   std::size_t total_ = 0;
 };
 
-// Holds SQLite's write lock from a second connection, so the writer thread blocks in
-// BEGIN IMMEDIATE (inside its busy timeout) until release().
-class WriteLockHolder {
- public:
-  explicit WriteLockHolder(const std::string& path) : db_(path, OpenMode::read_write) {
-    db_.exec("BEGIN IMMEDIATE");
-  }
-  void release() { db_.exec("ROLLBACK"); }
-
- private:
-  Database db_;
+class WriterTest : public ::testing::TestWithParam<Backend> {
+ protected:
+  WriterTest() : db_(GetParam()) {}
+  TestDatabase db_;
 };
+D4GR_ON_BOTH_BACKENDS(WriterTest);
 
-TEST(Writer, GroupCommitUnderManyConcurrentSessions) {
-  TempDir dir;
+TEST_P(WriterTest, GroupCommitUnderManyConcurrentSessions) {
   StoreOptions options;
   options.queue_capacity = 100000;
-  Store store = Store::open(dir.file("d4gr.db"), options);
+  Store store = Store::open(db_.location(), options);
 
   constexpr int threads = 8;
   constexpr int requests_per_thread = 150;
@@ -138,15 +133,14 @@ TEST(Writer, GroupCommitUnderManyConcurrentSessions) {
   EXPECT_GT(stats.transactions, 0U);
 }
 
-TEST(Writer, AFailedRequestDoesNotPoisonItsGroup) {
-  TempDir dir;
-  const std::string path = dir.file("d4gr.db");
+TEST_P(WriterTest, AFailedRequestDoesNotPoisonItsGroup) {
+  const std::string path = db_.location();
   StoreOptions options;
   options.busy_timeout = std::chrono::milliseconds(60000);
   Store store = Store::open(path, options);
   for (const char* id : {"plug", "a", "b", "c"}) ASSERT_TRUE(store.create_session(make_session(id)).ok());
 
-  WriteLockHolder lock(path);
+  auto lock = db_.block_writes();
   Completions completions;
   auto append = [&](std::size_t index, std::string id, std::int64_t seq) {
     return store.append({std::move(id), {make_event(seq)}, {}},
@@ -161,7 +155,7 @@ TEST(Writer, AFailedRequestDoesNotPoisonItsGroup) {
   ASSERT_TRUE(append(4, "c", 1).ok());
   ASSERT_TRUE(append(5, "a", 2).ok());
   ASSERT_TRUE(append(6, "a", 2).ok());  // duplicate seq
-  lock.release();
+  lock->release();
   completions.wait_for(7);
 
   const auto statuses = completions.statuses();
@@ -182,9 +176,8 @@ TEST(Writer, AFailedRequestDoesNotPoisonItsGroup) {
   EXPECT_EQ(stats.requests_failed, 3U);
 }
 
-TEST(Writer, ARequestFailingHalfwayIsRolledBackAlone) {
-  TempDir dir;
-  const std::string path = dir.file("d4gr.db");
+TEST_P(WriterTest, ARequestFailingHalfwayIsRolledBackAlone) {
+  const std::string path = db_.location();
   StoreOptions options;
   options.busy_timeout = std::chrono::milliseconds(60000);
   Store store = Store::open(path, options);
@@ -192,11 +185,14 @@ TEST(Writer, ARequestFailingHalfwayIsRolledBackAlone) {
   {
     // Only a failure at INSERT time (after earlier rows of the request were written)
     // needs the savepoint; provoke one with a test-only trigger.
-    Database raw(path, OpenMode::read_write);
-    raw.exec("CREATE TRIGGER test_boom BEFORE INSERT ON events WHEN NEW.payload = 'boom' "
-             "BEGIN SELECT RAISE(ABORT, 'boom'); END");
+    db_.exec("d4gr",
+             "CREATE TRIGGER test_boom BEFORE INSERT ON events WHEN NEW.payload = 'boom' "
+             "BEGIN SELECT RAISE(ABORT, 'boom'); END",
+             "CREATE FUNCTION test_boom() RETURNS trigger LANGUAGE plpgsql AS $$ BEGIN "
+             "IF NEW.payload = 'boom' THEN RAISE EXCEPTION 'boom'; END IF; RETURN NEW; END $$; "
+             "CREATE TRIGGER test_boom BEFORE INSERT ON events FOR EACH ROW EXECUTE FUNCTION test_boom()");
   }
-  WriteLockHolder lock(path);
+  auto lock = db_.block_writes();
   Completions completions;
   std::vector<EventRecord> halfway{make_event(1), make_event(2), make_event(3)};
   halfway[2].payload = "boom";
@@ -205,7 +201,7 @@ TEST(Writer, ARequestFailingHalfwayIsRolledBackAlone) {
   ASSERT_TRUE(store.append({"a", halfway, {}}, [&](const Status& s) { completions.record(1, s); }).ok());
   ASSERT_TRUE(store.append({"b", {make_event(2)}, {}},
                            [&](const Status& s) { completions.record(2, s); }).ok());
-  lock.release();
+  lock->release();
   completions.wait_for(3);
   const auto statuses = completions.statuses();
   EXPECT_TRUE(statuses[0].ok()) << statuses[0];
@@ -218,9 +214,8 @@ TEST(Writer, ARequestFailingHalfwayIsRolledBackAlone) {
   EXPECT_TRUE(store.append_sync({"a", {make_event(1)}, {}}).ok());
 }
 
-TEST(Writer, FullQueueReturnsBusyWithoutBlocking) {
-  TempDir dir;
-  const std::string path = dir.file("d4gr.db");
+TEST_P(WriterTest, FullQueueReturnsBusyWithoutBlocking) {
+  const std::string path = db_.location();
   StoreOptions options;
   options.busy_timeout = std::chrono::milliseconds(60000);
   options.queue_capacity = 4;
@@ -233,7 +228,7 @@ TEST(Writer, FullQueueReturnsBusyWithoutBlocking) {
 
   // The writer can take at most one group (max_batch) before it blocks on the lock, and
   // the queue holds at most queue_capacity more: some of `attempts` must be refused.
-  WriteLockHolder lock(path);
+  auto lock = db_.block_writes();
   Completions completions;
   std::vector<std::size_t> accepted;
   std::vector<Status> refusals;
@@ -251,16 +246,15 @@ TEST(Writer, FullQueueReturnsBusyWithoutBlocking) {
   EXPECT_EQ(store.writer_stats().rejected_busy, refusals.size());
   EXPECT_LE(accepted.size(), options.queue_capacity + options.max_batch);
 
-  lock.release();
+  lock->release();
   completions.wait_for(accepted.size());
   const auto statuses = completions.statuses();
   for (std::size_t i : accepted) EXPECT_TRUE(statuses[i].ok()) << statuses[i];
   EXPECT_EQ(store.writer_stats().requests_committed, accepted.size());
 }
 
-TEST(Writer, StopDrainsEverythingAccepted) {
-  TempDir dir;
-  Store store = Store::open(dir.file("d4gr.db"));
+TEST_P(WriterTest, StopDrainsEverythingAccepted) {
+  Store store = Store::open(db_.location());
   ASSERT_TRUE(store.create_session(make_session("s")).ok());
   std::atomic<int> ok{0};
   constexpr int n = 200;
@@ -277,9 +271,8 @@ TEST(Writer, StopDrainsEverythingAccepted) {
   store.stop();  // idempotent
 }
 
-TEST(Writer, CallbackExceptionsDoNotKillTheWriter) {
-  TempDir dir;
-  Store store = Store::open(dir.file("d4gr.db"));
+TEST_P(WriterTest, CallbackExceptionsDoNotKillTheWriter) {
+  Store store = Store::open(db_.location());
   ASSERT_TRUE(store.create_session(make_session("s")).ok());
   ASSERT_TRUE(store.append({"s", {make_event(1)}, {}},
                            [](const Status&) { throw std::runtime_error("handler bug"); }).ok());
@@ -287,9 +280,8 @@ TEST(Writer, CallbackExceptionsDoNotKillTheWriter) {
   EXPECT_EQ(store.all_events("s").size(), 2U);
 }
 
-TEST(Writer, AppendSyncFromACallbackIsRefused) {
-  TempDir dir;
-  Store store = Store::open(dir.file("d4gr.db"));
+TEST_P(WriterTest, AppendSyncFromACallbackIsRefused) {
+  Store store = Store::open(db_.location());
   ASSERT_TRUE(store.create_session(make_session("s")).ok());
   Completions completions;
   ASSERT_TRUE(store.append({"s", {make_event(1)}, {}}, [&](const Status&) {
@@ -299,9 +291,8 @@ TEST(Writer, AppendSyncFromACallbackIsRefused) {
   EXPECT_EQ(completions.statuses()[0], errc::invalid_argument);
 }
 
-TEST(Writer, CommitLatencyHistogramIsConsistent) {
-  TempDir dir;
-  Store store = Store::open(dir.file("d4gr.db"));
+TEST_P(WriterTest, CommitLatencyHistogramIsConsistent) {
+  Store store = Store::open(db_.location());
   ASSERT_TRUE(store.create_session(make_session("s")).ok());
   for (int i = 1; i <= 20; ++i) ASSERT_TRUE(store.append_sync({"s", {make_event(i)}, {}}).ok());
   const WriterStats stats = store.writer_stats();
