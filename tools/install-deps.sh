@@ -6,6 +6,8 @@ packages=(
   build-essential cmake ninja-build pkg-config
   libboost1.81-dev            # Beast/Asio (Beast needs >= 1.80)
   nlohmann-json3-dev libeigen3-dev libsqlite3-dev sqlite3
+  libpq-dev                   # the PostgreSQL backend (libpq)
+  postgresql                  # initdb/pg_ctl: the storage tests start their own server
   libgtest-dev libgmock-dev libbenchmark-dev
   gnuplot-nox                 # d4gr-eval --plot
   ca-certificates curl
