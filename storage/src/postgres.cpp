@@ -213,8 +213,13 @@ bool PgConnection::connected() const noexcept {
 }
 
 bool PgConnection::alive() noexcept {
-  if (conn_ == nullptr || PQstatus(conn_) != CONNECTION_OK) return false;
-  if (PQconsumeInput(conn_) == 0) return false;  // EOF or an error on the socket
+  // An idle connection receives nothing but notices — and the FATAL message a server
+  // sends before it closes the connection (a shutdown, a crash). The first read takes
+  // that message, the second then sees the end of the stream.
+  for (int i = 0; i < 2; ++i) {
+    if (conn_ == nullptr || PQstatus(conn_) != CONNECTION_OK) return false;
+    if (PQconsumeInput(conn_) == 0) return false;  // EOF or an error on the socket
+  }
   return PQstatus(conn_) == CONNECTION_OK;
 }
 

@@ -109,7 +109,16 @@ class PgWriteConnection final : public WriteConnection {
 
   void begin() override {
     ensure();
-    db_.exec("BEGIN ISOLATION LEVEL READ COMMITTED");
+    try {
+      db_.exec("BEGIN ISOLATION LEVEL READ COMMITTED");
+    } catch (const StorageError&) {
+      if (db_.connected()) throw;
+      // Dead after all (its end had not arrived yet): BEGIN has no effect, so a fresh
+      // connection may simply try again.
+      db_.reconnect();
+      configure_writer(db_, lock_timeout_);
+      db_.exec("BEGIN ISOLATION LEVEL READ COMMITTED");
+    }
   }
 
   void commit() override { db_.commit(); }
@@ -226,6 +235,21 @@ class PgReaderPool {
     }
   }
 
+  // Runs the read `f(PgConnection&)` on a pooled connection. Reads have no effect, so one
+  // that failed because its connection turned out dead runs once more on a fresh one.
+  template <class F>
+  decltype(auto) run(F&& f) {
+    Lease lease = acquire();
+    try {
+      return f(lease.db());
+    } catch (const StorageError&) {
+      if (lease.db().connected()) throw;
+      lease.db().reconnect();
+      configure_reader(lease.db());
+      return f(lease.db());
+    }
+  }
+
   Lease acquire() {
     std::unique_ptr<PgConnection> db;
     {
@@ -313,10 +337,11 @@ class PostgresBackend final : public Backend {
   }
 
   std::optional<SessionRecord> get_session(const std::string& id) override {
-    auto lease = readers_.acquire();
-    const PgResult r = lease.db().query(session_select + " WHERE id = $1", PgParams{}.text(id));
-    if (r.rows() == 0) return std::nullopt;
-    return read_session(r, 0);
+    return readers_.run([&](PgConnection& db) -> std::optional<SessionRecord> {
+      const PgResult r = db.query(session_select + " WHERE id = $1", PgParams{}.text(id));
+      if (r.rows() == 0) return std::nullopt;
+      return read_session(r, 0);
+    });
   }
 
   std::vector<SessionRecord> list_sessions(const SessionFilter& filter) override {
@@ -343,40 +368,41 @@ class PostgresBackend final : public Backend {
     sql += " ORDER BY created_at_ms, id LIMIT $" + std::to_string(next) + " OFFSET $" +
            std::to_string(next + 1);
     params.int64(filter.limit).int64(filter.offset);
-    auto lease = readers_.acquire();
-    return read_sessions(lease.db().query_once(sql, params));
+    return readers_.run([&](PgConnection& db) { return read_sessions(db.query_once(sql, params)); });
   }
 
   std::int64_t count_open_sessions_for_user(const std::string& user_id) override {
-    auto lease = readers_.acquire();
-    const PgResult r = lease.db().query(
-        "SELECT count(*) FROM sessions WHERE user_id = $1 AND status = 'open'",
-        PgParams{}.text(user_id));
-    return r.int64(0, 0);
+    return readers_.run([&](PgConnection& db) {
+      return db.query("SELECT count(*) FROM sessions WHERE user_id = $1 AND status = 'open'",
+                      PgParams{}.text(user_id))
+          .int64(0, 0);
+    });
   }
 
   std::vector<SessionRecord> open_sessions() override {
-    auto lease = readers_.acquire();
-    return read_sessions(
-        lease.db().query(session_select + " WHERE status = 'open' ORDER BY created_at_ms, id"));
+    return readers_.run([&](PgConnection& db) {
+      return read_sessions(db.query(session_select + " WHERE status = 'open' ORDER BY created_at_ms, id"));
+    });
   }
 
   Writer& writer() override { return writer_; }
 
   std::vector<EventRecord> history(const std::string& session_id, std::int64_t after_seq,
                                    std::int64_t limit) override {
-    auto lease = readers_.acquire();
-    return read_events(lease.db().query(
-        "SELECT seq, time_ms, kind, payload FROM events "
-        "WHERE session_id = $1 AND seq > $2 ORDER BY seq LIMIT $3",
-        PgParams{}.text(session_id).int64(after_seq).int64(limit)));
+    return readers_.run([&](PgConnection& db) {
+      return read_events(db.query(
+          "SELECT seq, time_ms, kind, payload FROM events "
+          "WHERE session_id = $1 AND seq > $2 ORDER BY seq LIMIT $3",
+          PgParams{}.text(session_id).int64(after_seq).int64(limit)));
+    });
   }
 
   std::vector<EventRecord> all_events(const std::string& session_id) override {
-    auto lease = readers_.acquire();
-    return read_events(lease.db().query(
-        "SELECT seq, time_ms, kind, payload FROM events WHERE session_id = $1 ORDER BY seq",
-        PgParams{}.text(session_id)));
+    return readers_.run([&](PgConnection& db) {
+      return read_events(db.query(
+          "SELECT seq, time_ms, kind, payload FROM events WHERE session_id = $1 ORDER BY seq",
+          PgParams{}.text(session_id)));
+    });
   }
 
   Status create_token(const TokenRecord& token, const std::set<std::string>& users) override {
@@ -411,43 +437,44 @@ class PostgresBackend final : public Backend {
   }
 
   std::optional<TokenRecord> find_token_by_hash(const std::string& hash) override {
-    auto lease = readers_.acquire();
-    PgConnection& db = lease.db();
-    // The token and its users from one snapshot.
-    PgTransaction snapshot(db, "BEGIN ISOLATION LEVEL REPEATABLE READ, READ ONLY");
-    const PgResult r = db.query(
-        "SELECT id, hash, scope, created_at_ms, revoked_at_ms, label FROM tokens WHERE hash = $1",
-        PgParams{}.text(hash));
-    if (r.rows() == 0) return std::nullopt;
-    TokenRecord token = read_token(r, 0);
-    const PgResult users = db.query(
-        "SELECT user_id FROM token_users WHERE token_id = $1 ORDER BY user_id", PgParams{}.text(token.id));
-    for (int i = 0; i < users.rows(); ++i) token.user_ids.push_back(users.text(i, 0));
-    snapshot.commit();
-    return token;
+    return readers_.run([&](PgConnection& db) -> std::optional<TokenRecord> {
+      // The token and its users from one snapshot.
+      PgTransaction snapshot(db, "BEGIN ISOLATION LEVEL REPEATABLE READ, READ ONLY");
+      const PgResult r = db.query(
+          "SELECT id, hash, scope, created_at_ms, revoked_at_ms, label FROM tokens WHERE hash = $1",
+          PgParams{}.text(hash));
+      if (r.rows() == 0) return std::nullopt;
+      TokenRecord token = read_token(r, 0);
+      const PgResult users = db.query(
+          "SELECT user_id FROM token_users WHERE token_id = $1 ORDER BY user_id", PgParams{}.text(token.id));
+      for (int i = 0; i < users.rows(); ++i) token.user_ids.push_back(users.text(i, 0));
+      snapshot.commit();
+      return token;
+    });
   }
 
   std::vector<TokenRecord> list_tokens() override {
-    auto lease = readers_.acquire();
-    PgConnection& db = lease.db();
-    PgTransaction snapshot(db, "BEGIN ISOLATION LEVEL REPEATABLE READ, READ ONLY");
-    std::vector<TokenRecord> out;
-    std::map<std::string, std::size_t> index;
-    const PgResult tokens = db.query(
-        "SELECT id, hash, scope, created_at_ms, revoked_at_ms, label FROM tokens "
-        "ORDER BY created_at_ms, id");
-    for (int i = 0; i < tokens.rows(); ++i) {
-      index.emplace(tokens.text(i, 0), out.size());
-      out.push_back(read_token(tokens, i));
-    }
-    const PgResult users = db.query("SELECT token_id, user_id FROM token_users ORDER BY token_id, user_id");
-    for (int i = 0; i < users.rows(); ++i) {
-      if (auto it = index.find(users.text(i, 0)); it != index.end()) {
-        out[it->second].user_ids.push_back(users.text(i, 1));
+    return readers_.run([&](PgConnection& db) {
+      PgTransaction snapshot(db, "BEGIN ISOLATION LEVEL REPEATABLE READ, READ ONLY");
+      std::vector<TokenRecord> out;
+      std::map<std::string, std::size_t> index;
+      const PgResult tokens = db.query(
+          "SELECT id, hash, scope, created_at_ms, revoked_at_ms, label FROM tokens "
+          "ORDER BY created_at_ms, id");
+      for (int i = 0; i < tokens.rows(); ++i) {
+        index.emplace(tokens.text(i, 0), out.size());
+        out.push_back(read_token(tokens, i));
       }
-    }
-    snapshot.commit();
-    return out;
+      const PgResult users =
+          db.query("SELECT token_id, user_id FROM token_users ORDER BY token_id, user_id");
+      for (int i = 0; i < users.rows(); ++i) {
+        if (auto it = index.find(users.text(i, 0)); it != index.end()) {
+          out[it->second].user_ids.push_back(users.text(i, 1));
+        }
+      }
+      snapshot.commit();
+      return out;
+    });
   }
 
   Status revoke_token(const std::string& id, std::int64_t revoked_at_ms) override {
@@ -478,11 +505,12 @@ class PostgresBackend final : public Backend {
   }
 
   std::optional<std::string> get_domain_document(const std::string& sha256) override {
-    auto lease = readers_.acquire();
-    const PgResult r = lease.db().query("SELECT document FROM domain_documents WHERE sha256 = $1",
-                                        PgParams{}.text(sha256));
-    if (r.rows() == 0) return std::nullopt;
-    return r.text(0, 0);
+    return readers_.run([&](PgConnection& db) -> std::optional<std::string> {
+      const PgResult r =
+          db.query("SELECT document FROM domain_documents WHERE sha256 = $1", PgParams{}.text(sha256));
+      if (r.rows() == 0) return std::nullopt;
+      return r.text(0, 0);
+    });
   }
 
   Status backup_to(const std::string&) override {
@@ -504,8 +532,9 @@ class PostgresBackend final : public Backend {
             "SELECT setting FROM pg_settings WHERE name = 'lock_timeout'"));
         fresh.server_version = db.server_version();
         info_ = fresh;
-      } catch (const StorageError&) {
-        // Unreachable now: what was true when it last answered (health() says the rest).
+      } catch (const std::exception&) {
+        // Unreachable now (or an unexpected answer): what was true when it last answered;
+        // health() says the rest.
       }
       return info_;
     });

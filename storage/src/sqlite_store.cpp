@@ -288,7 +288,9 @@ struct OpenedAs {
 class SqliteBackend final : public Backend {
  public:
   SqliteBackend(std::string path, const StoreOptions& options, Database db, OpenedAs opened)
-      : SqliteBackend(std::move(path), options,
+      // `path` is copied, not moved: the lambda below captures it too, and the order in
+      // which the arguments are evaluated is unspecified.
+      : SqliteBackend(path, options,
                       std::make_unique<SqliteWriteConnection>(
                           std::move(db), options.min_free_bytes,
                           opened.immutable ? ConnectionFactory{}

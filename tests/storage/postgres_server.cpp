@@ -27,7 +27,9 @@ PostgresServer* the_server = nullptr;  // set once by main.cpp, read by the test
 std::filesystem::path find_bindir() {
   namespace fs = std::filesystem;
   std::error_code ec;
-  if (const char* env = ::getenv("D4GR_PG_BINDIR"); env != nullptr && *env != '\0') return env;
+  if (const char* env = ::getenv("D4GR_PG_BINDIR"); env != nullptr && *env != '\0') {
+    return fs::exists(fs::path(env) / "initdb", ec) ? fs::path(env) : fs::path();
+  }
   if (FILE* p = ::popen("pg_config --bindir 2>/dev/null", "r")) {
     char line[4096] = {};
     const bool got = ::fgets(line, sizeof line, p) != nullptr;

@@ -320,5 +320,23 @@ TEST(PostgreSQLFaults, TheServerKilledMidAppendLosesNoAcknowledgedEvent) {
   }
 }
 
+TEST(PostgreSQLFaults, ARestartWhileIdleCostsNoRequest) {
+  test::PostgresServer* server = test::postgres_server();
+  ASSERT_NE(server, nullptr);
+  TestDatabase db(Backend::postgresql);
+  Store store = Store::open(db.location(), fast_probe_options());
+  ASSERT_TRUE(store.create_session(make_session("s1")).ok());
+  ASSERT_TRUE(store.append_sync(one_event("s1", 1)).ok());
+  ASSERT_TRUE(server->kill_immediately());
+  ASSERT_TRUE(server->start_again());
+  // The dead connections are noticed before anything is sent on them and replaced.
+  const Status st = store.append_sync(one_event("s1", 2));
+  EXPECT_TRUE(st.ok()) << st;
+  EXPECT_TRUE(store.health().writable) << store.health().reason;
+  EXPECT_EQ(store.health().transitions, 0U);
+  EXPECT_EQ(store.all_events("s1").size(), 2U);
+  EXPECT_TRUE(store.create_session(make_session("s2")).ok());
+}
+
 }  // namespace
 }  // namespace d4gr::storage
