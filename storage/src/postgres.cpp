@@ -179,12 +179,13 @@ void PgConnection::close() noexcept {
 
 void PgConnection::connect() {
   // Keywords are applied in order and the URL (dbname, expanded) comes last, so whatever
-  // the URL says wins over these defaults. keepalives: a vanished server host is noticed
-  // by the kernel instead of a write hanging for the TCP retransmission timeout.
-  const std::array<const char*, 7> keys{"connect_timeout", "application_name", "keepalives",
-                                        "keepalives_idle", "keepalives_interval", "dbname",
-                                        nullptr};
-  const std::array<const char*, 7> values{"5", "d4gr", "1", "10", "5", url_.c_str(), nullptr};
+  // the URL says wins over these defaults. keepalives and tcp_user_timeout: a vanished
+  // server host is noticed within about 30 s, idle or mid-statement, instead of a write
+  // hanging for the TCP retransmission timeout (many minutes).
+  const std::array<const char*, 8> keys{"connect_timeout", "application_name", "keepalives",
+                                        "keepalives_idle", "keepalives_interval",
+                                        "tcp_user_timeout", "dbname", nullptr};
+  const std::array<const char*, 8> values{"5", "d4gr", "1", "10", "5", "30000", url_.c_str(), nullptr};
   conn_ = PQconnectdbParams(keys.data(), values.data(), 1);
   if (conn_ == nullptr) {
     throw StorageError::postgres(errc::unavailable, "", "out of memory connecting to PostgreSQL");

@@ -32,16 +32,21 @@ class PostgresEnvironment final : public ::testing::Environment {
   void SetUp() override {
     if (!wants_postgres()) return;
     d4gr::storage::test::set_postgres_server(&server_);
-    // A failure here fails the run (and every PostgreSQL test says why).
-    ASSERT_TRUE(server_.start()) << server_.error();
+    // Not an assertion here: gtest would mark every test skipped. Each PostgreSQL test
+    // fails instead, saying why (TestDatabase::location), and TearDown fails the run.
+    started_ = server_.start();
+    tried_ = true;
   }
   void TearDown() override {
     server_.stop();
     d4gr::storage::test::set_postgres_server(nullptr);
+    if (tried_ && !started_) ADD_FAILURE() << "the test PostgreSQL server did not start: " << server_.error();
   }
 
  private:
   PostgresServer server_;
+  bool tried_ = false;
+  bool started_ = false;
 };
 
 }  // namespace

@@ -79,7 +79,8 @@ class PgResult {
 class PgConnection {
  public:
   // Connects to `url` (postgresql://user@host:port/db?options...). Defaults that the URL
-  // may override: connect_timeout=5, application_name=d4gr, TCP keepalives on. Throws
+  // may override: connect_timeout=5, application_name=d4gr, TCP keepalives on,
+  // tcp_user_timeout=30000 (ms). Throws
   // StorageError (unavailable when the server cannot be reached or refuses for now).
   explicit PgConnection(std::string url);
   ~PgConnection();
