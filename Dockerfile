@@ -41,10 +41,10 @@ RUN cmake --preset release -DD4GR_BUILD_BENCH=OFF \
 
 FROM debian:bookworm-slim AS runtime
 SHELL ["/bin/bash", "-o", "pipefail", "-c"]
-# libsqlite3-0: the store; curl: the health check. Everything else the binary
+# libsqlite3-0, libpq5: the store (SQLite or PostgreSQL); curl: the health check. Everything else the binary
 # links (libstdc++6, libgcc-s1, libc6) is in the base image.
 RUN apt-get update \
- && apt-get install -y --no-install-recommends libsqlite3-0 curl ca-certificates \
+ && apt-get install -y --no-install-recommends libsqlite3-0 libpq5 curl ca-certificates \
  && rm -rf /var/lib/apt/lists/* \
  && groupadd --system --gid 10001 d4gr \
  && useradd --system --uid 10001 --gid 10001 --home-dir /var/lib/d4gr --no-create-home --shell /usr/sbin/nologin d4gr \

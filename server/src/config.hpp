@@ -38,7 +38,7 @@ struct Config {
   std::string bind = "127.0.0.1";
   int port = 8080;
   std::string port_file;          // when set, the bound port is written here once listening
-  std::string db = "data/d4gr.db";
+  std::string db = "data/d4gr.db";  // a SQLite path, or postgresql://USER@HOST[:PORT]/DB[?...]
   std::string domains = "domains";
   std::string web;                // static files served at / (optional)
   int threads = 1;                // I/O threads

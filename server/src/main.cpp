@@ -16,6 +16,7 @@
 #include "auth.hpp"
 #include "config.hpp"
 #include "d4gr/api/rules.hpp"
+#include "d4gr/storage/postgres.hpp"
 #include "d4gr/storage/store.hpp"
 #include "logger.hpp"
 #include "server.hpp"
@@ -53,7 +54,8 @@ std::optional<storage::Store> open_store(const Config& cfg) {
   try {
     return storage::Store::open(cfg.db);
   } catch (const std::exception& ex) {
-    std::fprintf(stderr, "d4gr-server: cannot open %s: %s\n", cfg.db.c_str(), ex.what());
+    const std::string name = storage::is_postgres_url(cfg.db) ? storage::redact_postgres_url(cfg.db) : cfg.db;
+    std::fprintf(stderr, "d4gr-server: cannot open %s: %s\n", name.c_str(), ex.what());
     return std::nullopt;
   }
 }
@@ -121,6 +123,8 @@ int backup_command(std::vector<std::string> args) {
   auto store = open_store(cfg);
   if (!store) return 1;
   auto st = store->backup_to(rest[0]);
+  if (st.code() == storage::errc::not_supported)
+    return std::fprintf(stderr, "d4gr-server: backup is for SQLite databases; on PostgreSQL use pg_dump\n"), 2;
   if (!st.ok()) return std::fprintf(stderr, "d4gr-server: backup failed: %s\n", st.to_string().c_str()), 1;
   std::fprintf(stderr, "backup of %s written to %s\n", cfg.db.c_str(), rest[0].c_str());
   return 0;

@@ -266,6 +266,10 @@ void rest_api::handle(http_request req, respond_fn respond) {
   c->route = route_of(c->req.segments);
   try {
     route(c);
+  } catch (const storage::StorageError& ex) {
+    // A store that cannot be read now (PostgreSQL restarting, an I/O error) is a 503, not a bug.
+    s_.log.warn("request: the store failed", {{"request_id", c->req.request_id}, {"route", c->route}, {"error", ex.what()}});
+    c->fail(problem_of(ex.to_status(), "the store"));
   } catch (const std::exception& ex) {
     s_.log.error("request failed", {{"request_id", c->req.request_id}, {"route", c->route}, {"error", ex.what()}});
     c->fail({errc::internal, "internal error"});

@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "auth.hpp"
+#include "d4gr/storage/postgres.hpp"
 #include "domain_registry.hpp"
 #include "listener.hpp"
 #include "metrics.hpp"
@@ -88,21 +89,24 @@ int run_server(const Config& config, logger& log) {
   so.max_page = cfg.limits.max_page;
   so.reader_connections = static_cast<std::size_t>(std::max(2, cfg.threads + 1));
   std::error_code fec;
-  if (auto dir = std::filesystem::path(cfg.db).parent_path(); !dir.empty()) std::filesystem::create_directories(dir, fec);
+  const bool postgres = storage::is_postgres_url(cfg.db);
+  const std::string db_name = postgres ? storage::redact_postgres_url(cfg.db) : cfg.db;  // never a password in a log
+  if (!postgres)
+    if (auto dir = std::filesystem::path(cfg.db).parent_path(); !dir.empty()) std::filesystem::create_directories(dir, fec);
   std::optional<storage::Store> store_holder;
   try {
     store_holder.emplace(storage::Store::open(cfg.db, so));
   } catch (const std::exception& ex) {
-    log.error("cannot open the database", {{"db", cfg.db}, {"error", ex.what()}});
+    log.error("cannot open the database", {{"db", db_name}, {"error", ex.what()}});
     return 1;
   }
   storage::Store& store = *store_holder;
   const auto info = store.info();
-  log.info("database open", {{"db", cfg.db}, {"schema_version", info.schema_version}, {"journal_mode", info.journal_mode},
-                             {"synchronous", info.synchronous}});
+  log.info("database open", {{"db", info.path}, {"backend", info.backend}, {"schema_version", info.schema_version},
+                             {"journal_mode", info.journal_mode}, {"synchronous", info.synchronous}});
   if (const auto h = store.health(); !h.writable)
     log.error("the database cannot be written: serving reads only, /readyz answers 503 until it can",
-              {{"db", cfg.db}, {"reason", h.reason}});
+              {{"db", info.path}, {"reason", h.reason}});
 
   // The domains.
   domain_registry domains(cfg.domains);
