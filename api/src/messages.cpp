@@ -141,6 +141,8 @@ Result<CreateSession> parse_create_session(const json& body, const JsonLimits& l
   if (auto it = body.find("policy"); it != body.end()) {
     if (!it->is_string()) return wrong_type("/policy", "a string", *it);
     auto p = policy_from_string(it->get_ref<const std::string&>());
+    // random_ask and ask_when_needed are the evaluation's controls (the latter needs the simulator's truth).
+    if (p && (*p == PolicyKind::random_ask || *p == PolicyKind::ask_when_needed)) p.reset();
     if (!p)
       return Problem{errc::invalid_value,
                      "/policy \"" + it->get<std::string>() + "\" is not one of d4gr, htn, always_ask, greedy", "/policy"};

@@ -43,7 +43,8 @@ CaseResult evaluate_case(const std::shared_ptr<const Domain>& domain, const Scen
   out.trials = settings.trials;
   out.steps = static_cast<int>(scenario.steps.size());
 
-  long goal_scored = 0, goal_correct = 0, plan_scored = 0, plan_correct = 0, questions = 0, steps = 0;
+  long questions = 0, steps = 0, needs_help = 0, questions_needed = 0;
+  long goal_scored = 0, goal_correct = 0, plan_scored = 0, plan_correct = 0;
   double reward_total = 0.0, time_total = 0.0;
   for (int trial = 1; trial <= settings.trials; ++trial) {
     const std::uint64_t seed = trial_seed(settings.seed, scenario.case_number, reliability, trial);
@@ -53,43 +54,54 @@ CaseResult evaluate_case(const std::shared_ptr<const Domain>& domain, const Scen
     Session session(domain, config, seed);
     World world(domain, reliability, seed ^ 0x5bd1e995ULL);
     Rng person(seed ^ 0xc2b2ae35ULL);
-    double discount = 1.0, trial_reward = 0.0;
+    double discount = 1.0;
+    TrialResult t;
     for (const auto& truth : scenario.steps) {
       const auto readings = world.execute(truth.step);
-      std::size_t watched = 0;
-      for (const auto& e : domain->steps[static_cast<std::size_t>(truth.step)].effect)
-        if (domain->attributes[static_cast<std::size_t>(e.attribute)].has_sensor) ++watched;
-      const Oracle oracle{truth.step, session.belief().expected_next_steps()[static_cast<std::size_t>(truth.step)] > 0.0,
-                          readings.size() >= watched};
+      // The truth of every policy: the label and the simulator's noise, never a belief.
+      const Oracle oracle{truth.step, truth.wrong, !world.missed_last()};
       const double start = clock();
       const StepOutcome step = session.observe(readings, std::nullopt, oracle);
-      if (step.decision.kind == DecisionKind::ask && step.decision.question) {
-        ++questions;
+      const bool asked = step.decision.kind == DecisionKind::ask && step.decision.question;
+      if (asked) {
+        ++t.questions;
         session.answer(simulated_answer(step.decision.question->step, truth.step, settings.answer_error_rate, person));
         if (session.open_question())  // an unclear answer re-asks; the simulated person never is unclear
           session.answer(simulated_answer(session.open_question()->step, truth.step, settings.answer_error_rate, person));
       }
       time_total += clock() - start;
-      trial_reward += discount * step.reward;
+      if (oracle.needs_help()) {
+        ++t.needs_help_steps;
+        if (asked) ++t.questions_needed;
+      }
+      t.reward += discount * step.reward;
       discount *= settings.discount;
-      ++steps;
+      ++t.steps;
 
       const auto& summary = session.belief().summary();
       if (!truth.goals.empty()) {
-        ++goal_scored;
+        ++t.goal_scored;
         const int g = summary.top_goal();
-        if (g >= 0 && contains(truth.goals, domain->goals[static_cast<std::size_t>(g)])) ++goal_correct;
+        if (g >= 0 && contains(truth.goals, domain->goals[static_cast<std::size_t>(g)])) ++t.goal_correct;
       }
-      ++plan_scored;
-      if (truth.next.empty() || contains(truth.next, predicted_next(session.belief()))) ++plan_correct;
+      ++t.plan_scored;
+      if (truth.next.empty() || contains(truth.next, predicted_next(session.belief()))) ++t.plan_correct;
     }
-    reward_total += trial_reward;
+    goal_scored += t.goal_scored, goal_correct += t.goal_correct, plan_scored += t.plan_scored;
+    plan_correct += t.plan_correct, questions += t.questions, steps += t.steps;
+    needs_help += t.needs_help_steps, questions_needed += t.questions_needed, reward_total += t.reward;
+    out.trial_results.push_back(t);
   }
-  out.goal_accuracy = goal_scored > 0 ? static_cast<double>(goal_correct) / static_cast<double>(goal_scored) : 1.0;
-  out.plan_accuracy = plan_scored > 0 ? static_cast<double>(plan_correct) / static_cast<double>(plan_scored) : 1.0;
-  out.question_frequency = steps > 0 ? static_cast<double>(questions) / static_cast<double>(steps) : 0.0;
+  auto ratio = [](long a, long b) { return static_cast<double>(a) / static_cast<double>(b); };
+  out.goal_accuracy = goal_scored > 0 ? ratio(goal_correct, goal_scored) : 1.0;
+  out.plan_accuracy = plan_scored > 0 ? ratio(plan_correct, plan_scored) : 1.0;
+  out.question_frequency = steps > 0 ? ratio(questions, steps) : 0.0;
   out.cumulative_reward = settings.trials > 0 ? reward_total / settings.trials : 0.0;
   out.runtime_ms_per_step = steps > 0 ? time_total / static_cast<double>(steps) : 0.0;
+  out.needs_help_steps = settings.trials > 0 ? static_cast<double>(needs_help) / settings.trials : 0.0;
+  if (questions > 0) out.question_precision = ratio(questions_needed, questions);
+  if (needs_help > 0) out.question_recall = ratio(questions_needed, needs_help);
+  if (policy == PolicyKind::random_ask) out.ask_rate = settings.session.ask_rate;
   return out;
 }
 

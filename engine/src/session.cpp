@@ -34,12 +34,15 @@ std::string_view to_string(PolicyKind p) {
     case PolicyKind::htn: return "htn";
     case PolicyKind::always_ask: return "always_ask";
     case PolicyKind::greedy: return "greedy";
+    case PolicyKind::random_ask: return "random_ask";
+    case PolicyKind::ask_when_needed: return "ask_when_needed";
   }
   return "d4gr";
 }
 
 std::optional<PolicyKind> policy_from_string(std::string_view s) {
-  for (auto p : {PolicyKind::d4gr, PolicyKind::htn, PolicyKind::always_ask, PolicyKind::greedy})
+  for (auto p : {PolicyKind::d4gr, PolicyKind::htn, PolicyKind::always_ask, PolicyKind::greedy, PolicyKind::random_ask,
+                 PolicyKind::ask_when_needed})
     if (to_string(p) == s) return p;
   return std::nullopt;
 }
@@ -64,8 +67,8 @@ StepOutcome Session::observe(std::span<const SensorReading> readings, std::optio
   const bool asks = out.decision.kind == DecisionKind::ask && out.decision.question;
   if (oracle) {
     const bool wrong = config_.reward.wrong_means == WrongMeans::needs_help
-                           ? (!oracle->expected || !oracle->sensed_all)
-                           : (!oracle->expected || out.inference.wrong_step_suspected);
+                           ? oracle->needs_help()
+                           : (oracle->mistake || out.inference.wrong_step_suspected);
     out.reward = config_.reward.reward(wrong, asks, asks && out.decision.question->step == oracle->true_step);
   }
   if (asks) {
@@ -89,6 +92,15 @@ Decision Session::decide(const StepInference& inference, const std::optional<Ora
       return ask(d, oracle ? oracle->true_step : most_likely_step(inference));
     case PolicyKind::greedy:
       if (inference.wrong_step_suspected && !inference.candidates.empty()) return ask(d, inference.most_expected);
+      return {};
+    case PolicyKind::random_ask: {
+      // Its own stream per step (not the planner's), derived like the planner's.
+      Rng rng(seed_ ^ 0xd1b54a32d192ed03ULL ^ (0x9e3779b97f4a7c15ULL * static_cast<std::uint64_t>(step_index_)));
+      if (!inference.candidates.empty() && rng.uniform() < config_.ask_rate) return ask(d, inference.most_expected);
+      return {};
+    }
+    case PolicyKind::ask_when_needed:
+      if (oracle && oracle->needs_help()) return ask(d, oracle->true_step);
       return {};
     case PolicyKind::d4gr: {
       // A stream per step, derived from (seed, step): a session restored by

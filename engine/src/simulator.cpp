@@ -20,6 +20,7 @@ double World::reliability(AttributeId a) const {
 
 std::vector<SensorReading> World::execute(StepId step) {
   std::vector<SensorReading> out;
+  missed_last_ = false;
   for (const auto& e : domain_->steps[static_cast<std::size_t>(step)].effect) {
     state_[static_cast<std::size_t>(e.attribute)] = e.value;
     // One draw per effect, sensor or not, so the noise stream does not depend
@@ -29,6 +30,8 @@ std::vector<SensorReading> World::execute(StepId step) {
     if (u < reliability(e.attribute)) {
       readings_[static_cast<std::size_t>(e.attribute)] = e.value;
       out.push_back({e.attribute, e.value});
+    } else {
+      missed_last_ = true;
     }
   }
   return out;

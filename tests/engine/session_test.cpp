@@ -43,7 +43,7 @@ TEST(Policies, AlwaysAskAsksEveryStepAboutTheTrueStepWithAnOracle) {
   Session s(d, with_policy(PolicyKind::always_ask), 1);
   for (const char* step : {"turn_on_faucet_1", "use_soap"}) {
     const StepId truth = *d->find_step(step);
-    const auto out = s.observe(effects_of(*d, step), std::nullopt, Oracle{truth, true});
+    const auto out = s.observe(effects_of(*d, step), std::nullopt, Oracle{truth});
     ASSERT_EQ(out.decision.kind, DecisionKind::ask);
     EXPECT_EQ(out.decision.question->step, truth);
     EXPECT_FALSE(out.step_completed);

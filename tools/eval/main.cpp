@@ -1,14 +1,21 @@
 // d4gr-eval: the paper's experiments in the seeded simulator.
 //
-//   d4gr-eval --domain kitchen|blocks[,..] --policy htn[,d4gr,always_ask,greedy]
+//   d4gr-eval --domain kitchen|blocks[,..] --policy htn[,greedy,random_ask,d4gr,always_ask,ask_when_needed]
 //             --reliability 0.8,0.9,0.95,0.99 --trials N --seed S [--case K]
 //             [--format table|csv|json] [--out DIR] [--plot DIR]
-//             [--simulations N] [--sweep-simulations 6,50,200,1000]
+//             [--simulations N] [--sweep-simulations 6,50,200,1000] [--ask-rate P|d4gr]
+//
+// --ask-rate: random_ask's share of steps with a question; "d4gr" (the
+// default) uses D4GR's question frequency in the same domain and reliability
+// over the cases run (then d4gr must be among the policies), rounded to 6
+// decimals so that the CSV's ask_rate column reproduces the run.
 //
 // The same seed gives byte-identical output except for the runtime columns.
 // Exit codes: 0 ok, 2 bad arguments (unknown domain, case or policy, or a
 // reliability outside (0.5, 1]).
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -34,10 +41,10 @@ namespace fs = std::filesystem;
 
 [[noreturn]] void usage_error(const std::string& message) {
   std::cerr << "d4gr-eval: " << message << "\n"
-            << "usage: d4gr-eval --domain kitchen|blocks --policy htn,d4gr,always_ask,greedy\n"
+            << "usage: d4gr-eval --domain kitchen|blocks --policy htn,greedy,random_ask,d4gr,always_ask,ask_when_needed\n"
             << "                 --reliability 0.8,0.9,0.95,0.99 --trials N --seed S [--case K]\n"
             << "                 [--format table|csv|json] [--out DIR] [--plot DIR] [--domains DIR]\n"
-            << "                 [--simulations N] [--sweep-simulations 6,50,200,1000]\n";
+            << "                 [--simulations N] [--sweep-simulations 6,50,200,1000] [--ask-rate P|d4gr]\n";
   std::exit(2);
 }
 
@@ -73,6 +80,7 @@ struct Options {
   fs::path domain_dir = D4GR_DEFAULT_DOMAINS;
   std::optional<int> simulations;
   std::vector<int> sweep;
+  std::optional<double> ask_rate;  // none: D4GR's own rate
 };
 
 Options parse(int argc, char** argv) {
@@ -89,7 +97,8 @@ Options parse(int argc, char** argv) {
       o.policies.clear();
       for (const auto& p : split(value())) {
         const auto kind = policy_from_string(p);
-        if (!kind) usage_error("unknown policy \"" + p + "\" (known: d4gr, htn, always_ask, greedy)");
+        if (!kind)
+          usage_error("unknown policy \"" + p + "\" (known: d4gr, htn, always_ask, greedy, random_ask, ask_when_needed)");
         o.policies.push_back(*kind);
       }
     } else if (flag == "--reliability") {
@@ -124,12 +133,23 @@ Options parse(int argc, char** argv) {
     else if (flag == "--simulations") o.simulations = static_cast<int>(parse_number(value(), flag));
     else if (flag == "--sweep-simulations") {
       for (const auto& s : split(value())) o.sweep.push_back(static_cast<int>(parse_number(s, flag)));
+    } else if (flag == "--ask-rate") {
+      const std::string v = value();
+      if (v == "d4gr") o.ask_rate.reset();
+      else {
+        const double rate = parse_number(v, flag);
+        if (!(rate >= 0.0 && rate <= 1.0)) usage_error("--ask-rate " + v + " is outside [0, 1]");
+        o.ask_rate = rate;
+      }
     } else if (flag == "--help" || flag == "-h") {
       std::cout << "see the header of tools/eval/main.cpp or README.md\n";
       std::exit(0);
     } else usage_error("unknown option " + flag);
   }
   if (o.domains.empty() || o.policies.empty() || o.reliabilities.empty()) usage_error("empty list");
+  const auto has = [&](PolicyKind p) { return std::find(o.policies.begin(), o.policies.end(), p) != o.policies.end(); };
+  if (has(PolicyKind::random_ask) && !o.ask_rate && !has(PolicyKind::d4gr))
+    usage_error("random_ask at D4GR's rate needs d4gr among the policies (or give --ask-rate P)");
   return o;
 }
 
@@ -192,10 +212,35 @@ int main(int argc, char** argv) {
   }
 
   std::vector<CaseResult> results;
-  for (const auto& d : domains)
-    for (auto policy : o.policies)
-      for (double r : o.reliabilities)
-        for (const auto& sc : d.scenarios) results.push_back(evaluate_case(d.domain, sc, policy, r, settings, clock));
+  for (const auto& d : domains) {
+    std::vector<CaseResult> mine;
+    // random_ask last: at D4GR's rate it needs D4GR's results first.
+    for (bool control : {false, true})
+      for (auto policy : o.policies) {
+        if ((policy == PolicyKind::random_ask) != control) continue;
+        for (double r : o.reliabilities) {
+          EvalSettings s = settings;
+          if (control) {
+            double rate = 0.0;
+            if (o.ask_rate) rate = *o.ask_rate;
+            else {
+              double sum = 0.0;
+              int n = 0;
+              for (const auto& c : mine)
+                if (c.policy == PolicyKind::d4gr && c.reliability == r) sum += c.question_frequency, ++n;
+              rate = n > 0 ? std::round(sum / n * 1e6) / 1e6 : 0.0;
+            }
+            s.session.ask_rate = rate;
+          }
+          for (const auto& sc : d.scenarios) mine.push_back(evaluate_case(d.domain, sc, policy, r, s, clock));
+        }
+      }
+    // Back to the order of --policy.
+    std::stable_sort(mine.begin(), mine.end(), [&](const CaseResult& a, const CaseResult& b) {
+      return std::find(o.policies.begin(), o.policies.end(), a.policy) < std::find(o.policies.begin(), o.policies.end(), b.policy);
+    });
+    results.insert(results.end(), mine.begin(), mine.end());
+  }
 
   const eval::RunInfo info{o.seed, o.trials, settings.session.planner.simulations, settings.session.planner.max_depth};
   std::string text;
@@ -211,7 +256,7 @@ int main(int argc, char** argv) {
     std::ofstream(*o.out_dir / "tables.md") << eval::to_tables(results, info);
   }
   if (o.plot_dir) {
-    const auto problem = eval::plot(results, *o.plot_dir);
+    const auto problem = eval::plot(results, *o.plot_dir, o.seed);
     if (!problem.empty()) {
       std::cerr << "d4gr-eval: plot: " << problem << "\n";
       return 1;

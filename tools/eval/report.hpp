@@ -23,8 +23,8 @@ std::string to_tables(const std::vector<CaseResult>& results, const RunInfo& inf
 std::string to_csv(const std::vector<CaseResult>& results);
 std::string to_json(const std::vector<CaseResult>& results, const RunInfo& info);
 // Writes accuracy-versus-reliability PNGs (one per domain and metric) with
-// gnuplot. Returns an empty string on success, else what went wrong.
-std::string plot(const std::vector<CaseResult>& results, const std::filesystem::path& dir);
+// gnuplot, with the tables' bootstrap intervals as error bars. Returns an empty string on success, else what went wrong.
+std::string plot(const std::vector<CaseResult>& results, const std::filesystem::path& dir, std::uint64_t seed);
 
 struct SweepRow {
   std::string domain;

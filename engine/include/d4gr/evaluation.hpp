@@ -9,7 +9,9 @@
 //                     when they are all zero, the belief's expected steps) is
 //                     one of the acceptable next steps; an empty set (the end)
 //                     accepts anything.
-// Reward is the RewardTable of the decision against the truth (Σ γ^t r_t).
+// Reward is the RewardTable of the decision against the truth (Σ γ^t r_t),
+// the same truth for every policy: a step needs help when the scenario labels
+// it a mistake or a sensor missed one of its effects (the simulator knows).
 // The world's noise depends only on (seed, case, reliability, trial), so every
 // policy sees the same sensor misses, as in the paper's code.
 #pragma once
@@ -17,6 +19,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -24,6 +27,15 @@
 #include "d4gr/session.hpp"
 
 namespace d4gr {
+
+// One trial's counts: the unit the report's bootstrap resamples.
+struct TrialResult {
+  int goal_scored = 0, goal_correct = 0, plan_scored = 0, plan_correct = 0;
+  int steps = 0, questions = 0;
+  int needs_help_steps = 0;       // steps that needed help (the truth)
+  int questions_needed = 0;       // questions asked at such steps (= such steps with a question)
+  double reward = 0.0;            // Σ γ^t r_t
+};
 
 struct CaseResult {
   std::string domain;
@@ -38,6 +50,11 @@ struct CaseResult {
   double question_frequency = 0.0;  // questions / steps
   double cumulative_reward = 0.0;   // mean over trials of Σ γ^t r_t
   double runtime_ms_per_step = 0.0;
+  double needs_help_steps = 0.0;    // mean per trial
+  std::optional<double> question_precision;  // questions at steps that needed help / questions; none without questions
+  std::optional<double> question_recall;     // steps that needed help with a question / such steps; none without such steps
+  std::optional<double> ask_rate;   // random_ask's rate
+  std::vector<TrialResult> trial_results;
 };
 
 struct EvalSettings {

@@ -33,6 +33,9 @@ enum class PolicyKind {
   htn,         // never asks (Wang et al. baseline)
   always_ask,  // asks every step (in simulation: about the true step, the paper's oracle)
   greedy,      // asks about the most expected step whenever a wrong step is suspected
+  // Controls of the evaluation (issue 9), not meant for people:
+  random_ask,       // asks about the most expected step with probability `ask_rate` (no planning)
+  ask_when_needed,  // the oracle upper bound: asks about the true step exactly when the step needs help
 };
 std::string_view to_string(PolicyKind p);
 std::optional<PolicyKind> policy_from_string(std::string_view s);
@@ -45,6 +48,7 @@ struct SessionConfig {
   RewardTable reward;
   std::optional<double> sensor_reliability;  // default: the domain's
   int max_reasks = 1;                        // re-ask after an unclear answer, then give up
+  double ask_rate = 0.5;                     // random_ask: share of steps with a question
 };
 
 struct StepOutcome {
@@ -62,11 +66,14 @@ struct AnswerOutcome {
   bool step_completed = false;
 };
 
-// Ground truth a simulator may pass in (never available to the planner).
+// Ground truth a simulator may pass in (never available to the planner). The
+// same for every policy: it depends on the scenario and the sensor noise only.
 struct Oracle {
   StepId true_step = 0;
-  bool expected = true;     // the true step was in the belief's pending sets
+  bool mistake = false;     // the scenario labels the step a mistake (outside the person's plan)
   bool sensed_all = true;   // every effect of the true step was reported by its sensor
+  // The step needs help: without a question the recogniser goes astray.
+  bool needs_help() const { return mistake || !sensed_all; }
 };
 
 class Session {

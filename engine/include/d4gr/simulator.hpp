@@ -22,6 +22,9 @@ class World {
 
   // Executes `step` on the real state; returns the readings the sensors report.
   std::vector<SensorReading> execute(StepId step);
+  // A watched effect of the last executed step went unreported (part of the truth
+  // of "the step needs help").
+  bool missed_last() const { return missed_last_; }
 
   ValueId value(AttributeId a) const { return state_[static_cast<std::size_t>(a)]; }
   ValueId reading(AttributeId a) const { return readings_[static_cast<std::size_t>(a)]; }
@@ -33,6 +36,7 @@ class World {
   Rng rng_;
   std::vector<ValueId> state_;
   std::vector<ValueId> readings_;
+  bool missed_last_ = false;
 };
 
 // Simulated person's answer to "Did you just <asked>?": truthful, flipped
