@@ -46,34 +46,44 @@ void complete_step(Recognizer& belief, const StepInference& inference, std::opti
   }
   Answer used = *answer;
   if (model.flip_when_wrong_step && inference.wrong_step_suspected) used = used == Answer::yes ? Answer::no : Answer::yes;
-  // §4.4: explanations consistent with the answer keep more of their mass.
-  belief.scale_explanations([&](const Explanation& e) {
-    if (e.pending.empty()) return 1.0;
-    const bool consistent = used == Answer::yes ? pending_has(e, asked) : pending_has_other(e, asked);
-    return consistent ? model.consistent : model.inconsistent;
-  });
+  // §4.4 on the explanations, for the repair paths (no step is expanded there):
+  // explanations consistent with the answer keep more of their mass.
+  auto reweight_explanations = [&] {
+    belief.scale_explanations([&](const Explanation& e) {
+      if (e.pending.empty()) return 1.0;
+      const bool consistent = used == Answer::yes ? pending_has(e, asked) : pending_has_other(e, asked);
+      return consistent ? model.consistent : model.inconsistent;
+    });
+  };
   if (*answer == Answer::no && inference.wrong_step_suspected) {
     // Something unexpected happened and it was not the step we thought: a wrong step.
+    reweight_explanations();
     belief.complete_as_wrong_step(inference);
     return;
   }
-  // Infer the step again: the prior now reflects the reweighted explanations.
   // A "yes" is taken as the person's word that `asked` happened: its effects
-  // are folded into the readings (a missed sensor update is repaired).
-  std::vector<SensorReading> readings = inference.notification;
+  // are folded into the readings (a missed sensor update is repaired) and the
+  // step is inferred again. A "no" leaves the readings, hence the inference, as they were.
+  StepInference again = inference;
   if (*answer == Answer::yes) {
+    std::vector<SensorReading> readings = inference.notification;
     for (const auto& e : belief.domain().steps[idx(asked)].effect) {
       auto it = std::find_if(readings.begin(), readings.end(), [&](const SensorReading& r) { return r.attribute == e.attribute; });
       if (it != readings.end()) it->value = e.value;
       else readings.push_back({e.attribute, e.value});
     }
+    again = belief.infer(readings);
   }
-  StepInference again = belief.infer(readings);
   if (again.wrong_step_suspected) {
+    reweight_explanations();
     belief.complete_as_wrong_step(again);
     return;
   }
-  // The answer's likelihood for each candidate step, as in the paper's table.
+  // The answer's likelihood, once, on each candidate step (the paper's table).
+  // Expansion weighs each explanation by the posterior of the step it grows
+  // with, so explanations expecting the confirmed step gain through it; the
+  // research code also reweighted the explanations first, counting the answer
+  // twice (about 9,800 : 1 instead of 99 : 1).
   double total = 0.0;
   for (std::size_t i = 0; i < again.candidates.size(); ++i) {
     const bool is_asked = again.candidates[i] == asked;

@@ -28,5 +28,36 @@ TEST(ClassifyAnswer, UnclearWhenNeitherOrBoth) {
   EXPECT_EQ(classify_answer("what is the weather"), Answer::unclear);
 }
 
+// Issue 9: a person who cannot say must not be read as denying the step (a
+// "no" runs the wrong-step repair and gives an instruction).
+TEST(ClassifyAnswer, IDontKnowIsUnclear) {
+  for (const char* t : {"I don't know", "I dont know", "don't know", "I do not know", "Dunno"})
+    EXPECT_EQ(classify_answer(t), Answer::unclear) << t;
+}
+
+TEST(ClassifyAnswer, NotSureIsUnclear) {
+  for (const char* t : {"not sure", "I'm not sure", "Not certain.", "I'm unsure"}) EXPECT_EQ(classify_answer(t), Answer::unclear) << t;
+}
+
+TEST(ClassifyAnswer, NoIdeaIsUnclear) {
+  for (const char* t : {"no idea", "No idea!", "I have no clue"}) EXPECT_EQ(classify_answer(t), Answer::unclear) << t;
+}
+
+TEST(ClassifyAnswer, ICantRememberIsUnclear) {
+  for (const char* t : {"I can't remember", "I cannot remember", "I don't remember", "can't recall", "I forgot"})
+    EXPECT_EQ(classify_answer(t), Answer::unclear) << t;
+}
+
+TEST(ClassifyAnswer, MaybeIsUnclear) {
+  for (const char* t : {"maybe", "Maybe, yes", "perhaps not", "possibly"}) EXPECT_EQ(classify_answer(t), Answer::unclear) << t;
+}
+
+TEST(ClassifyAnswer, AnAnswerAboutSomethingElseIsUnclear) {
+  for (const char* t : {"where is my cat?", "Is it lunch time", "I don't like tea", "what did you say?", "Why?"})
+    EXPECT_EQ(classify_answer(t), Answer::unclear) << t;
+  // ... while a plain denial stays a denial.
+  for (const char* t : {"I don't think so", "No, I don't", "no, not yet"}) EXPECT_EQ(classify_answer(t), Answer::no) << t;
+}
+
 }  // namespace
 }  // namespace d4gr

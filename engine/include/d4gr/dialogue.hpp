@@ -18,7 +18,9 @@ std::string_view to_string(Answer a);
 // Bag-of-words understanding of a spoken or typed answer (the paper's lists
 // plus common forms): case and punctuation insensitive; "not yet", "I didn't",
 // "no, I turned it off" are no; "yes I did", "sure" are yes; both or neither
-// (e.g. "hmm", "") are unclear.
+// (e.g. "hmm", ""), a hedge ("I don't know", "not sure", "no idea", "I can't
+// remember", "maybe") and a question back or a remark about something else
+// ("where is my cat?", "I don't like tea") are unclear, never no.
 Answer classify_answer(std::string_view text);
 
 struct Question {
