@@ -98,15 +98,6 @@ void complete_step(Recognizer& belief, const StepInference& inference, std::opti
 
 namespace {
 
-struct D4grState {
-  Recognizer belief;
-  StepInference inference;
-  std::vector<ValueId> world;
-  StepId true_step = -1;
-  bool expected = true;    // the true step was one the belief expected
-  bool needs_help = false; // a mistake, or a missed sensor update
-};
-
 // p(readings | step s happened) under the simulator's noise model: each effect
 // is reported with its sensor's reliability; a reading no effect explains is spurious.
 double readings_likelihood(const Recognizer& belief, StepId s, std::span<const SensorReading> readings, double spurious,
@@ -132,6 +123,96 @@ double readings_likelihood(const Recognizer& belief, StepId s, std::span<const S
   return p;
 }
 
+// What the belief says about the step just taken: the joint of (explanation,
+// step) given the readings — the explanation's weight for the step (its
+// pending share, or the share an unstarted goal's start step gets in the
+// prior, §2.4) times how well the step explains the readings — or, with the
+// mistake probability, a step the explanation did not expect. From it: the
+// chance the step needs help (a mistake or a missed sensor update) and, per
+// step s, the chance it needs help and was s — the only thing a question
+// about s can earn on (+5 against -5 for waiting; -10 when all is well).
+struct StepOdds {
+  double need = 0.0;                   // P(needs help)
+  std::vector<double> need_and;        // per StepId: P(needs help, the step was s)
+  std::vector<StepId> questions;       // the steps worth asking about, best first
+  // Expected immediate reward of asking about s, and of waiting.
+  double ask_reward(const RewardTable& t, StepId s) const {
+    const double hit = need_and[idx(s)];
+    return t.ask_true_when_wrong * hit + t.ask_other_when_wrong * (need - hit) + t.ask_when_fine * (1.0 - need);
+  }
+  double wait_reward(const RewardTable& t) const { return t.wait_when_wrong * need + t.wait_when_fine * (1.0 - need); }
+};
+
+struct JointEntry {
+  std::size_t explanation = 0;
+  StepId step = -1;  // -1: a mistake
+  bool missed = false;
+};
+
+StepOdds step_odds(const Recognizer& belief, const StepInference& inference, const PlannerConfig& config,
+                   std::vector<JointEntry>* joint = nullptr, std::vector<double>* joint_weights = nullptr,
+                   std::vector<double>* mistake_weights = nullptr) {
+  const Domain& d = belief.domain();
+  const std::size_t n = d.steps.size();
+  StepOdds out;
+  out.need_and.assign(n, 0.0);
+  std::vector<double> likelihood(n, 0.0);
+  std::vector<char> missed(n, 0);
+  double likelihood_sum = 0.0;
+  for (std::size_t s = 0; s < n; ++s) {
+    bool m = false;
+    likelihood[s] = readings_likelihood(belief, static_cast<StepId>(s), inference.notification, config.spurious_reading_probability, &m);
+    missed[s] = m;
+    likelihood_sum += likelihood[s];
+  }
+  const double mistake_likelihood = likelihood_sum / static_cast<double>(n);
+  const double mu = config.mistake_probability;
+  double total = 0.0, mistakes = 0.0;
+  auto add = [&](std::size_t e, StepId s, double w) {
+    const double weight = (1.0 - mu) * w * likelihood[idx(s)];
+    total += weight;
+    if (missed[idx(s)]) out.need_and[idx(s)] += weight;
+    if (joint) joint->push_back({e, s, missed[idx(s)] != 0}), joint_weights->push_back(weight);
+  };
+  const auto& explanations = belief.explanations();
+  for (std::size_t e = 0; e < explanations.size(); ++e) {
+    const Explanation& x = explanations[e];
+    for (const auto& p : x.pending) add(e, p.step, p.weight);
+    for (std::size_t g = 0; g < d.goals.size(); ++g) {
+      if (x.ongoing & (std::uint64_t{1} << g)) continue;
+      const auto& starts = d.methods[idx(d.goals[g])].start_steps;
+      for (auto s : starts) add(e, s, x.probability / static_cast<double>(x.pending.size() + starts.size()));
+    }
+    const double w = mu * x.probability * mistake_likelihood;
+    mistakes += w;
+    if (joint) joint->push_back({e, -1, true}), joint_weights->push_back(w);
+  }
+  total += mistakes;
+  if (mistake_weights) *mistake_weights = likelihood;
+  if (!(total > 0.0)) return out;
+  // A mistake was some step, in proportion to how well it explains the readings.
+  for (std::size_t s = 0; s < n; ++s) {
+    if (likelihood_sum > 0.0) out.need_and[s] += mistakes * likelihood[s] / likelihood_sum;
+    out.need_and[s] /= total;
+    out.need += out.need_and[s];
+  }
+  // Only a step that may have needed help is worth a question; ties: domain order.
+  std::vector<StepId> order;
+  for (std::size_t s = 0; s < n; ++s)
+    if (out.need_and[s] > 0.0) order.push_back(static_cast<StepId>(s));
+  std::stable_sort(order.begin(), order.end(), [&](StepId a, StepId b) { return out.need_and[idx(a)] > out.need_and[idx(b)]; });
+  if (order.size() > idx(config.max_questions)) order.resize(idx(config.max_questions));
+  out.questions = std::move(order);
+  return out;
+}
+
+struct D4grState {
+  Recognizer belief;
+  StepInference inference;
+  StepOdds odds;
+  StepId true_step = -1;
+};
+
 class D4grModel {
  public:
   using State = D4grState;
@@ -139,83 +220,36 @@ class D4grModel {
   D4grModel(const Recognizer& root, const StepInference& inference, const PlannerConfig& config, const RewardTable& reward,
             const AnswerModel& answers)
       : root_(root), inference_(inference), config_(config), reward_(reward), answers_(answers) {
-    questions_ = ranked_questions(inference, config.max_questions);
-    // The joint of (explanation, step just taken) given the readings: the
-    // explanation's weight for the step (its pending share, or the share an
-    // unstarted goal's start step gets in the prior, §2.4) times how well the
-    // step explains the readings; or, with the mistake probability, a step
-    // the explanation did not expect.
-    const Domain& d = root.domain();
-    std::vector<double> step_likelihood(d.steps.size(), 0.0);
-    std::vector<bool> step_missed(d.steps.size(), false);
-    double mistake_likelihood = 0.0;
-    for (std::size_t s = 0; s < d.steps.size(); ++s) {
-      bool missed = false;
-      step_likelihood[s] = readings_likelihood(root, static_cast<StepId>(s), inference.notification,
-                                               config.spurious_reading_probability, &missed);
-      step_missed[s] = missed;
-      mistake_likelihood += step_likelihood[s];
-      mistake_weights_.push_back(step_likelihood[s]);
-    }
-    mistake_likelihood /= static_cast<double>(d.steps.size());
-    const auto& explanations = root.explanations();
-    for (std::size_t e = 0; e < explanations.size(); ++e) {
-      const Explanation& x = explanations[e];
-      auto add = [&](StepId s, double w) {
-        joint_.push_back({e, s, step_missed[idx(s)]});
-        joint_weights_.push_back((1.0 - config.mistake_probability) * w * step_likelihood[idx(s)]);
-      };
-      for (const auto& p : x.pending) add(p.step, p.weight);
-      for (std::size_t g = 0; g < d.goals.size(); ++g) {
-        if (x.ongoing & (std::uint64_t{1} << g)) continue;
-        const auto& starts = d.methods[idx(d.goals[g])].start_steps;
-        for (auto s : starts) add(s, x.probability / static_cast<double>(x.pending.size() + starts.size()));
-      }
-      joint_.push_back({e, -1, true});
-      joint_weights_.push_back(config.mistake_probability * x.probability * mistake_likelihood);
-    }
+    odds_ = step_odds(root, inference, config, &joint_, &joint_weights_, &mistake_weights_);
   }
 
-  const std::vector<StepId>& questions() const { return questions_; }
-  int action_count() const { return 1 + static_cast<int>(questions_.size()); }
+  const StepOdds& odds() const { return odds_; }
+  int action_count() const { return 1 + static_cast<int>(odds_.questions.size()); }
 
   State sample_root(Rng& rng) const {
     const int j = rng.weighted(joint_weights_);
-    const Hypothesis h = j < 0 ? Hypothesis{0, -1, true} : joint_[idx(j)];
-    State s{root_.explanations().empty() ? root_ : root_.restricted_to(h.explanation), inference_, {}, -1, true, h.missed};
+    const JointEntry h = j < 0 ? JointEntry{0, -1, true} : joint_[idx(j)];
+    State s{root_.explanations().empty() ? root_ : root_.restricted_to(h.explanation), inference_, odds_, h.step};
     s.belief.set_max_explanations(config_.simulated_explanation_cap);
     if (h.step < 0) {
-      s.expected = false;
       const int m = rng.weighted(mistake_weights_);
       s.true_step = m < 0 ? -1 : static_cast<StepId>(m);
-    } else {
-      s.true_step = h.step;
     }
-    const Domain& d = root_.domain();
-    s.world.resize(d.attributes.size());
-    for (std::size_t a = 0; a < d.attributes.size(); ++a) {
-      const int v = rng.weighted(root_.marginal(static_cast<AttributeId>(a)));
-      s.world[a] = v < 0 ? 0 : v;
-    }
-    if (s.true_step >= 0)
-      for (const auto& e : d.steps[idx(s.true_step)].effect) s.world[idx(e.attribute)] = e.value;
     return s;
   }
 
+  // The belief's expected reward (not the sampled state's): the rewards of
+  // the table are about a latent fact the belief only has odds on, and the
+  // sampled fact's ±5 / -10 would drown the differences between actions.
   Outcome step(State& s, int action, Rng& rng) const {
     const Domain& d = root_.domain();
     StepId asked = -1;
-    if (action > 0) {
-      const auto ranked = ranked_questions(s.inference, config_.max_questions);
-      if (idx(action - 1) < ranked.size()) asked = ranked[idx(action - 1)];
-    }
-    const bool wrong = reward_.wrong_means == WrongMeans::needs_help ? s.needs_help
-                                                                     : (!s.expected || s.inference.wrong_step_suspected);
+    if (action > 0 && idx(action - 1) < s.odds.questions.size()) asked = s.odds.questions[idx(action - 1)];
     Outcome out;
-    out.reward = reward_.reward(wrong, action > 0, asked >= 0 && asked == s.true_step);
+    out.reward = asked >= 0 ? s.odds.ask_reward(reward_, asked) : s.odds.wait_reward(reward_);
     std::optional<Answer> answer;
-    if (action > 0 && asked >= 0) {
-      const double p_yes = (asked >= 0 && asked == s.true_step) ? config_.answer_accuracy : 1.0 - config_.answer_accuracy;
+    if (asked >= 0) {
+      const double p_yes = asked == s.true_step ? config_.answer_accuracy : 1.0 - config_.answer_accuracy;
       answer = rng.uniform() < p_yes ? Answer::yes : Answer::no;
       out.observation = *answer == Answer::yes ? 1 : 2;
     }
@@ -224,30 +258,32 @@ class D4grModel {
     // The person's next step: from the belief's expectations, or a mistake.
     const auto expected = s.belief.expected_next_steps();
     const bool any = std::any_of(expected.begin(), expected.end(), [](double p) { return p > 0.0; });
-    StepId next;
-    if (!any || rng.uniform() < config_.mistake_probability) {
-      next = static_cast<StepId>(rng.below(d.steps.size()));
-      s.expected = expected[idx(next)] > 0.0;
-    } else {
-      next = rng.weighted(expected);
-      s.expected = true;
-    }
+    const StepId next = (!any || rng.uniform() < config_.mistake_probability) ? static_cast<StepId>(rng.below(d.steps.size()))
+                                                                               : rng.weighted(expected);
     std::vector<SensorReading> readings;
-    bool missed = false;
     for (const auto& e : d.steps[idx(next)].effect) {
-      s.world[idx(e.attribute)] = e.value;
       const double r = s.belief.reliability(e.attribute);
       if (r < 0.0) continue;
       if (rng.uniform() < r) readings.push_back({e.attribute, e.value});
-      else missed = true;
     }
-    s.needs_help = !s.expected || missed;
     s.inference = s.belief.infer(readings);
+    s.odds = step_odds(s.belief, s.inference, config_);
     s.true_step = next;
     return out;
   }
 
-  int rollout_action(const State& s, Rng&) const { return s.inference.wrong_step_suspected ? 1 : 0; }
+  // Default policy: the myopic best action under the belief.
+  int rollout_action(const State& s, Rng&) const { return myopic_action(s.odds); }
+
+  int myopic_action(const StepOdds& odds) const {
+    int best = 0;
+    double best_reward = odds.wait_reward(reward_);
+    for (std::size_t q = 0; q < odds.questions.size(); ++q) {
+      const double r = odds.ask_reward(reward_, odds.questions[q]);
+      if (r > best_reward) best_reward = r, best = static_cast<int>(q) + 1;
+    }
+    return best;
+  }
 
  private:
   const Recognizer& root_;
@@ -255,13 +291,8 @@ class D4grModel {
   const PlannerConfig& config_;
   const RewardTable& reward_;
   const AnswerModel& answers_;
-  struct Hypothesis {
-    std::size_t explanation = 0;
-    StepId step = -1;  // -1: a mistake
-    bool missed = false;
-  };
-  std::vector<StepId> questions_;
-  std::vector<Hypothesis> joint_;
+  StepOdds odds_;
+  std::vector<JointEntry> joint_;
   std::vector<double> joint_weights_;
   std::vector<double> mistake_weights_;  // which step a mistake was, by how well it explains the readings
 };
@@ -272,7 +303,7 @@ PlanResult plan_d4gr(const Recognizer& belief, const StepInference& inference, c
                      const RewardTable& reward, const AnswerModel& answers, Rng& rng) {
   PlanResult result;
   const D4grModel model(belief, inference, config, reward, answers);
-  if (model.questions().empty() || config.simulations <= 0) return result;  // nothing to ask about: wait
+  if (model.odds().questions.empty() || config.simulations <= 0) return result;  // nothing to ask about: wait
   PouctConfig pc;
   pc.simulations = config.simulations;
   pc.time_budget_ms = config.time_budget_ms;
@@ -286,7 +317,7 @@ PlanResult plan_d4gr(const Recognizer& belief, const StepInference& inference, c
   result.action_visits = pouct.root_visits();
   result.simulations = pouct.simulations_run();
   if (action > 0) {
-    const StepId s = model.questions()[idx(action - 1)];
+    const StepId s = model.odds().questions[idx(action - 1)];
     result.decision.kind = DecisionKind::ask;
     result.decision.question = Question{s, question_text(belief.domain(), s)};
   }
