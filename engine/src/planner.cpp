@@ -1,6 +1,7 @@
 #include "d4gr/planner.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <numeric>
 #include <span>
 
@@ -149,7 +150,7 @@ struct JointEntry {
   bool missed = false;
 };
 
-StepOdds step_odds(const Recognizer& belief, const StepInference& inference, const PlannerConfig& config,
+StepOdds step_odds(const Recognizer& belief, const StepInference& inference, const PlannerConfig& config, bool surprised_before,
                    std::vector<JointEntry>* joint = nullptr, std::vector<double>* joint_weights = nullptr,
                    std::vector<double>* mistake_weights = nullptr) {
   const Domain& d = belief.domain();
@@ -191,8 +192,13 @@ StepOdds step_odds(const Recognizer& belief, const StepInference& inference, con
   if (mistake_weights) *mistake_weights = likelihood;
   if (!(total > 0.0)) return out;
   // A mistake was some step, in proportion to how well it explains the readings.
+  // A belief that has lost track (no goal has mass, or it was already
+  // surprised by the previous step and nobody set it right) cannot tell the
+  // person's mistake from its own: an unexpected step is then taken to be the
+  // belief's error, and only a missed sensor update counts as needing help.
+  const bool lost_track = belief.summary().top_goal() < 0 || surprised_before;
   for (std::size_t s = 0; s < n; ++s) {
-    if (likelihood_sum > 0.0) out.need_and[s] += mistakes * likelihood[s] / likelihood_sum;
+    if (likelihood_sum > 0.0 && !lost_track) out.need_and[s] += mistakes * likelihood[s] / likelihood_sum;
     out.need_and[s] /= total;
     out.need += out.need_and[s];
   }
@@ -211,6 +217,7 @@ struct D4grState {
   StepInference inference;
   StepOdds odds;
   StepId true_step = -1;
+  bool surprised_before = false;
 };
 
 class D4grModel {
@@ -218,12 +225,13 @@ class D4grModel {
   using State = D4grState;
 
   D4grModel(const Recognizer& root, const StepInference& inference, const PlannerConfig& config, const RewardTable& reward,
-            const AnswerModel& answers)
+            const AnswerModel& answers, bool surprised_before)
       : root_(root), inference_(inference), config_(config), reward_(reward), answers_(answers) {
-    odds_ = step_odds(root, inference, config, &joint_, &joint_weights_, &mistake_weights_);
+    odds_ = step_odds(root, inference, config, surprised_before, &joint_, &joint_weights_, &mistake_weights_);
   }
 
   const StepOdds& odds() const { return odds_; }
+  void keep_root_questions(std::vector<StepId> questions) { odds_.questions = std::move(questions); }
   int action_count() const { return 1 + static_cast<int>(odds_.questions.size()); }
 
   State sample_root(Rng& rng) const {
@@ -266,8 +274,9 @@ class D4grModel {
       if (r < 0.0) continue;
       if (rng.uniform() < r) readings.push_back({e.attribute, e.value});
     }
+    s.surprised_before = s.inference.wrong_step_suspected && asked < 0;
     s.inference = s.belief.infer(readings);
-    s.odds = step_odds(s.belief, s.inference, config_);
+    s.odds = step_odds(s.belief, s.inference, config_, s.surprised_before);
     s.true_step = next;
     return out;
   }
@@ -300,22 +309,61 @@ class D4grModel {
 }  // namespace
 
 PlanResult plan_d4gr(const Recognizer& belief, const StepInference& inference, const PlannerConfig& config,
-                     const RewardTable& reward, const AnswerModel& answers, Rng& rng) {
+                     const RewardTable& reward, const AnswerModel& answers, Rng& rng, bool surprised_before) {
   PlanResult result;
-  const D4grModel model(belief, inference, config, reward, answers);
-  if (model.odds().questions.empty() || config.simulations <= 0) return result;  // nothing to ask about: wait
-  PouctConfig pc;
-  pc.simulations = config.simulations;
-  pc.time_budget_ms = config.time_budget_ms;
-  pc.max_depth = config.max_depth;
-  pc.rollout_depth = config.rollout_depth;
-  pc.exploration = config.exploration;
-  pc.discount = config.discount;
-  Pouct<D4grModel> pouct(model, pc);
-  const int action = pouct.plan(rng);
-  result.action_values = pouct.root_values();
-  result.action_visits = pouct.root_visits();
-  result.simulations = pouct.simulations_run();
+  D4grModel model(belief, inference, config, reward, answers, surprised_before);
+  // A question is worth asking only if its answer would change what the
+  // belief predicts: the goal and next-step distributions after "yes" / "no"
+  // against those after waiting, weighted by how likely each answer is.
+  if (config.min_question_effect > 0.0 && !model.odds().questions.empty() && !inference.candidates.empty()) {
+    Recognizer waited = belief;
+    waited.complete(inference);
+    auto distance = [](const Recognizer& a, const Recognizer& b) {
+      auto tv = [](std::vector<double> x, std::vector<double> y) {
+        double sx = 0.0, sy = 0.0, d = 0.0;
+        for (double v : x) sx += v;
+        for (double v : y) sy += v;
+        for (std::size_t i = 0; i < x.size() && i < y.size(); ++i)
+          d += std::abs((sx > 0.0 ? x[i] / sx : 0.0) - (sy > 0.0 ? y[i] / sy : 0.0));
+        return d / 2.0;
+      };
+      return std::max(tv(a.summary().goal_probability, b.summary().goal_probability),
+                      tv(a.summary().next_step_probability, b.summary().next_step_probability));
+    };
+    std::vector<StepId> kept;
+    for (StepId q : model.odds().questions) {
+      double p_yes = 0.0;  // P(the step was q) under the joint
+      for (std::size_t i = 0; i < inference.candidates.size(); ++i)
+        if (inference.candidates[i] == q) p_yes = inference.posterior[i];
+      p_yes = std::clamp(std::max(p_yes, model.odds().need_and[idx(q)]), 0.0, 1.0);
+      Recognizer yes = belief, no = belief;
+      complete_step(yes, inference, Answer::yes, q, answers);
+      complete_step(no, inference, Answer::no, q, answers);
+      const double effect = p_yes * distance(yes, waited) + (1.0 - p_yes) * distance(no, waited);
+      if (effect >= config.min_question_effect) kept.push_back(q);
+    }
+    model.keep_root_questions(std::move(kept));
+  }
+  // Nothing to ask about, or a belief that expects nothing at all (no answer
+  // could change it: it has lost track, and the question would be noise): wait.
+  if (model.odds().questions.empty() || inference.candidates.empty()) return result;
+  int action = 0;
+  if (config.simulations <= 0) {
+    action = model.myopic_action(model.odds());  // no search: the best immediate reward
+  } else {
+    PouctConfig pc;
+    pc.simulations = config.simulations;
+    pc.time_budget_ms = config.time_budget_ms;
+    pc.max_depth = config.max_depth;
+    pc.rollout_depth = config.rollout_depth;
+    pc.exploration = config.exploration;
+    pc.discount = config.discount;
+    Pouct<D4grModel> pouct(model, pc);
+    action = pouct.plan(rng);
+    result.action_values = pouct.root_values();
+    result.action_visits = pouct.root_visits();
+    result.simulations = pouct.simulations_run();
+  }
   if (action > 0) {
     const StepId s = model.odds().questions[idx(action - 1)];
     result.decision.kind = DecisionKind::ask;

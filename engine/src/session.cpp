@@ -65,6 +65,8 @@ StepOutcome Session::observe(std::span<const SensorReading> readings, std::optio
   out.decision = recorded ? *recorded : decide(out.inference, oracle);
   if (out.decision.kind == DecisionKind::inform) out.decision.kind = DecisionKind::wait;  // only after a "no"
   const bool asks = out.decision.kind == DecisionKind::ask && out.decision.question;
+  // An unexpected step nobody asked about: the belief may have lost track.
+  surprised_before_ = out.inference.wrong_step_suspected && !asks;
   if (oracle) {
     const bool wrong = config_.reward.wrong_means == WrongMeans::needs_help
                            ? oracle->needs_help()
@@ -107,7 +109,8 @@ Decision Session::decide(const StepInference& inference, const std::optional<Ora
       // replaying recorded decisions plans its next step exactly as the
       // uninterrupted session would have.
       Rng rng(seed_ ^ (0x9e3779b97f4a7c15ULL * static_cast<std::uint64_t>(step_index_)));
-      return plan_d4gr(recognizer_, inference, config_.planner, config_.reward, config_.answer_model, rng).decision;
+      return plan_d4gr(recognizer_, inference, config_.planner, config_.reward, config_.answer_model, rng, surprised_before_)
+          .decision;
     }
   }
   return {};

@@ -74,6 +74,8 @@ struct PlannerConfig {
   double spurious_reading_probability = 0.01;  // a reading no effect of the step explains
   double answer_accuracy = 0.99;           // the paper's language table
   int simulated_explanation_cap = 4;       // most probable explanations a simulated belief keeps per step
+  double min_question_effect = 0.0;        // > 0: a question whose answers move the goal / next-step prediction
+                                           // less than this (total variation) is not asked (off: docs/engine.md)
 };
 
 struct PlanResult {
@@ -96,7 +98,9 @@ std::vector<StepId> ranked_questions(const StepInference& inference, int max_que
 void complete_step(Recognizer& belief, const StepInference& inference, std::optional<Answer> answer, StepId asked,
                    const AnswerModel& model);
 
+// `surprised_before`: the previous step was unexpected and went unasked —
+// then an unexpected step is more likely the belief's error than the person's.
 PlanResult plan_d4gr(const Recognizer& belief, const StepInference& inference, const PlannerConfig& config,
-                     const RewardTable& reward, const AnswerModel& answers, Rng& rng);
+                     const RewardTable& reward, const AnswerModel& answers, Rng& rng, bool surprised_before = false);
 
 }  // namespace d4gr

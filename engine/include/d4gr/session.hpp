@@ -110,6 +110,7 @@ class Session {
   std::optional<Question> open_question_;
   int reasks_ = 0;
   std::int64_t step_index_ = 0;
+  bool surprised_before_ = false;  // the last step was unexpected and went unasked
 };
 
 }  // namespace d4gr
