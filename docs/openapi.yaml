@@ -807,6 +807,21 @@ components:
         next_steps:
           type: array
           items: {$ref: '#/components/schemas/Probability'}
+        finished_goals:
+          type: array
+          description: >-
+            goals the belief holds finished (most of its mass completed them), in the order they finished;
+            `step` is the time step at which the goal was first held finished (its wall time is that step's
+            belief event's `time`), `finished_by` the step that finished it
+          items:
+            type: object
+            required: [goal, text, step, finished_by, probability]
+            properties:
+              goal: {type: string}
+              text: {type: string}
+              step: {type: integer}
+              finished_by: {oneOf: [{type: string}, {type: 'null'}]}
+              probability: {type: number, minimum: 0, maximum: 1}
         explanation_count: {type: integer}
         wrong_step_handled: {type: boolean}
         restarted: {type: boolean}

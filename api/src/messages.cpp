@@ -367,6 +367,19 @@ json belief_json(const Session& session, const StepInference* last, bool with_wo
     j["next_steps"] = std::move(next);
   }
 
+  // Goals held finished (issue 9): reported as done rather than vanishing at 0 %.
+  {
+    json done = json::array();
+    for (const auto& f : session.finished_goals()) {
+      const MethodId m = d.goals[static_cast<std::size_t>(f.goal)];
+      done.push_back({{"goal", method_name(d, m)},
+                      {"text", d.methods[static_cast<std::size_t>(m)].text},
+                      {"step", f.step_index},
+                      {"finished_by", f.finished_by >= 0 ? json(d.steps[static_cast<std::size_t>(f.finished_by)].name) : json(nullptr)},
+                      {"probability", f.probability}});
+    }
+    j["finished_goals"] = std::move(done);
+  }
   j["explanation_count"] = s.explanation_count;
   j["wrong_step_handled"] = s.wrong_step_handled;
   j["restarted"] = s.restarted;

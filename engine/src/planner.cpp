@@ -180,7 +180,8 @@ StepOdds step_odds(const Recognizer& belief, const StepInference& inference, con
     const Explanation& x = explanations[e];
     for (const auto& p : x.pending) add(e, p.step, p.weight);
     for (std::size_t g = 0; g < d.goals.size(); ++g) {
-      if (x.ongoing & (std::uint64_t{1} << g)) continue;
+      // A goal this explanation finished is not begun again (never ask about a finished task).
+      if ((x.ongoing | x.finished) & (std::uint64_t{1} << g)) continue;
       const auto& starts = d.methods[idx(d.goals[g])].start_steps;
       for (auto s : starts) add(e, s, x.probability / static_cast<double>(x.pending.size() + starts.size()));
     }

@@ -458,9 +458,11 @@ void Recognizer::expand(const StepInference& inf) {
         Explanation e;
         e.probability = prob;
         e.ongoing = old.ongoing;
+        e.finished = old.finished;
         if (b.net->complete) {
           e.forest = old.forest;
           e.ongoing &= ~bit;
+          e.finished |= bit;
         } else {
           for (const auto& net : old.forest) {
             if (net->executed.empty()) e.ongoing &= ~(std::uint64_t{1} << goal_index(net->goal));
@@ -509,10 +511,14 @@ void Recognizer::expand(const StepInference& inf) {
           Explanation e;
           e.probability = prob;
           e.ongoing = old.ongoing;
+          e.finished = old.finished;
           e.forest.reserve(old.forest.size());
           for (std::size_t k = 0; k < old.forest.size(); ++k)
             if (k != j) e.forest.push_back(old.forest[k]);
-          if (grown->complete) e.ongoing &= ~(std::uint64_t{1} << goal_index(net.goal));
+          if (grown->complete) {
+            e.ongoing &= ~(std::uint64_t{1} << goal_index(net.goal));
+            e.finished |= std::uint64_t{1} << goal_index(net.goal);
+          }
           else e.forest.push_back(std::move(grown));
           next.push_back(std::move(e));
         }
@@ -756,6 +762,10 @@ void Recognizer::finish_step() {
         }
   }
   for (std::size_t s = 0; s < d.steps.size(); ++s) summary_.next_step_probability[s] = mass[s];
+  summary_.finished_probability.assign(d.goals.size(), 0.0);
+  for (const auto& e : explanations_)
+    for (std::size_t g = 0; g < d.goals.size(); ++g)
+      if (e.finished & (std::uint64_t{1} << g)) summary_.finished_probability[g] += e.probability;
   for (std::size_t g = 0; g < d.goals.size(); ++g) summary_.goal_probability[g] = mass[idx(d.task_of_method(d.goals[g]))];
   summary_.explanation_count = explanations_.size();
   summary_.wrong_step_handled = wrong_step_handled_;

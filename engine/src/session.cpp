@@ -81,8 +81,28 @@ StepOutcome Session::observe(std::span<const SensorReading> readings, std::optio
   } else {
     out.decision = Decision{};
     recognizer_.complete(out.inference);
+    note_finished_goals(most_likely_step(out.inference));
   }
   return out;
+}
+
+bool Session::goal_finished(int goal) const {
+  return std::any_of(finished_.begin(), finished_.end(), [&](const FinishedGoal& f) { return f.goal == goal; });
+}
+
+// A goal is finished once most of the belief's mass completed it; it stops
+// being finished if the belief is revised (e.g. an answer undid the step).
+void Session::note_finished_goals(StepId just_done) {
+  const auto& p = recognizer_.summary().finished_probability;
+  for (std::size_t g = 0; g < p.size(); ++g) {
+    auto it = std::find_if(finished_.begin(), finished_.end(), [&](const FinishedGoal& f) { return f.goal == static_cast<int>(g); });
+    if (p[g] >= 0.5) {
+      if (it == finished_.end()) finished_.push_back({static_cast<int>(g), p[g], step_index_, just_done});
+      else it->probability = p[g];
+    } else if (it != finished_.end()) {
+      finished_.erase(it);
+    }
+  }
 }
 
 Decision Session::decide(const StepInference& inference, const std::optional<Oracle>& oracle) {
@@ -117,7 +137,10 @@ Decision Session::decide(const StepInference& inference, const std::optional<Ora
 }
 
 void Session::close_open_question() {
-  if (held_) recognizer_.complete(*held_);
+  if (held_) {
+    recognizer_.complete(*held_);
+    note_finished_goals(most_likely_step(*held_));
+  }
   held_.reset();
   open_question_.reset();
   reasks_ = 0;
@@ -143,6 +166,7 @@ AnswerOutcome Session::answer(Answer a) {
   }
   const StepId asked = open_question_->step;
   complete_step(recognizer_, *held_, a, asked, config_.answer_model);
+  note_finished_goals(a == Answer::yes ? asked : most_likely_step(*held_));
   held_.reset();
   open_question_.reset();
   reasks_ = 0;
@@ -161,7 +185,12 @@ std::vector<Instruction> Session::next_instructions(std::size_t max_count) const
   const Domain& d = *domain_;
   const auto& summary = recognizer_.summary();
   std::vector<double> weight(d.steps.size(), 0.0);
-  const int g = summary.top_goal();
+  // The most likely goal that is not finished: never instruct toward a finished task.
+  int g = -1;
+  for (std::size_t i = 0; i < summary.goal_probability.size(); ++i)
+    if (!goal_finished(static_cast<int>(i)) && summary.goal_probability[i] > 0.0 &&
+        (g < 0 || summary.goal_probability[i] > summary.goal_probability[idx(g)]))
+      g = static_cast<int>(i);
   if (g >= 0) {
     const MethodId goal = d.goals[idx(g)];
     for (const auto& e : recognizer_.explanations()) {
@@ -177,7 +206,23 @@ std::vector<Instruction> Session::next_instructions(std::size_t max_count) const
       }
     }
   }
-  if (std::none_of(weight.begin(), weight.end(), [](double w) { return w > 0.0; })) weight = recognizer_.expected_next_steps();
+  if (std::none_of(weight.begin(), weight.end(), [](double w) { return w > 0.0; })) {
+    weight = recognizer_.expected_next_steps();
+    // ... but not the first steps of a finished goal (which the belief would let start again).
+    for (const auto& f : finished_) {
+      const auto& starts = d.methods[idx(d.goals[idx(f.goal)])].start_steps;
+      bool other = false;  // the step also starts an unfinished goal
+      for (auto st : starts) {
+        for (std::size_t k = 0; k < d.goals.size() && !other; ++k)
+          if (!goal_finished(static_cast<int>(k)) && k != idx(f.goal)) {
+            const auto& ks = d.methods[idx(d.goals[k])].start_steps;
+            other = std::find(ks.begin(), ks.end(), st) != ks.end();
+          }
+        if (!other) weight[idx(st)] = 0.0;
+        other = false;
+      }
+    }
+  }
   double total = 0.0;
   for (double w : weight) total += w;
   std::vector<Instruction> out;

@@ -51,6 +51,27 @@ TEST(Policies, AlwaysAskAsksEveryStepAboutTheTrueStepWithAnOracle) {
   }
 }
 
+// Issue 9: a finished goal is reported as done instead of vanishing from the belief.
+TEST(FinishedGoals, WashedHandsIsReportedDoneWithItsStep) {
+  const auto d = load_domain("kitchen");
+  auto config = with_policy(PolicyKind::htn);
+  config.sensor_reliability = 1.0;
+  Session s(d, config, 1);
+  for (const char* step : {"turn_on_faucet_1", "use_soap", "rinse_hand", "turn_off_faucet_1"}) {
+    s.observe(effects_of(*d, step));
+    EXPECT_TRUE(s.finished_goals().empty()) << step;
+  }
+  s.observe(effects_of(*d, "dry_hand"));
+  ASSERT_EQ(s.finished_goals().size(), 1u);
+  const FinishedGoal& f = s.finished_goals().front();
+  EXPECT_EQ(d->methods[static_cast<std::size_t>(d->goals[static_cast<std::size_t>(f.goal)])].name, "wash_hand");
+  EXPECT_EQ(f.step_index, 5);
+  EXPECT_EQ(f.finished_by, *d->find_step("dry_hand"));
+  EXPECT_GT(f.probability, 0.5);
+  // Never instructed toward the finished task again.
+  for (const auto& i : s.next_instructions(3)) EXPECT_NE(i.step, *d->find_step("use_soap"));
+}
+
 TEST(Policies, GreedyAsksOnlyWhenAWrongStepIsSuspected) {
   const auto d = load_domain("kitchen");
   Session s(d, with_policy(PolicyKind::greedy), 1);

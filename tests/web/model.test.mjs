@@ -3,7 +3,7 @@
 // marks, and that a resume which repeats items changes nothing.
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
-import { newSessionModel, applyItem, applyAll, describe } from '../../web/src/session-model.js';
+import { newSessionModel, applyItem, applyAll, describe, goalSummary } from '../../web/src/session-model.js';
 
 const belief = (seq, extra = {}) => ({
   seq, time: 1000 + seq, kind: 'belief',
@@ -83,4 +83,16 @@ test('timeline lines say what happened in words', () => {
   assert.match(describe(speech(2, 'yes')).text, /understood: yes/);
   assert.equal(describe(question(3)).who, 'Asked');
   assert.match(describe(belief(4)).text, /wash your hands \(70%\)/);
+});
+
+test('a finished goal shows as done instead of "none in progress"', () => {
+  const zero = [{ goal: 'wash_hand', text: 'wash your hands', probability: 0 }, { goal: 'make_tea', text: 'make tea', probability: 0 }];
+  assert.equal(goalSummary({ goals: zero }).text, 'none in progress');
+  const done = { goals: zero, finished_goals: [{ goal: 'wash_hand', text: 'wash your hands', step: 5, finished_by: 'dry_hand', probability: 0.97 }] };
+  assert.equal(goalSummary(done).text, 'wash your hands: done');
+  assert.equal(goalSummary(done).top, null);
+  // A goal in progress still comes first; a finished goal is never "in progress".
+  const both = { goals: [{ goal: 'wash_hand', text: 'wash your hands', probability: 0.6 }, { goal: 'make_tea', text: 'make tea', probability: 0.4 }],
+    finished_goals: done.finished_goals };
+  assert.equal(goalSummary(both).text, 'make tea');
 });

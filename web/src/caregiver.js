@@ -9,7 +9,7 @@
 
 import { Api, ApiError, sessionList, sessionId, isOpen, takeTokenFromLink, loadToken, saveToken } from './api.js';
 import { SessionStream, normalizeFrame } from './stream.js';
-import { newSessionModel, applyItem, applyAll, describe, pct, expectedNext, goalsOf } from './session-model.js';
+import { newSessionModel, applyItem, applyAll, describe, pct, expectedNext, goalsOf, finishedOf, goalSummary } from './session-model.js';
 import { indexDomain, renderTaskTree, stepText } from './tasktree.js';
 import { goalChart, entropyChart } from './charts.js';
 import { loadScenarioIndex, loadScenario, play } from './simulator.js';
@@ -296,9 +296,10 @@ function render() {
 
   // Summary.
   const goals = goalsOf(m.belief);
-  // All goals at 0 (e.g. the task is complete, or nothing is known yet): no goal to name.
-  const top = goals[0] && goals[0].probability > 0 ? goals[0] : null;
-  ui.sumGoal.textContent = top ? (top.text || top.goal) : (goals.length ? 'none in progress' : '–');
+  const done = finishedOf(m.belief);
+  // The top goal in progress; when none is, the finished ones ("…: done").
+  const { top, text: goalText } = goalSummary(m.belief);
+  ui.sumGoal.textContent = goalText;
   ui.sumConf.textContent = top ? `${pct(top.probability)} (entropy ${Number(m.belief.entropy ?? 0).toFixed(2)} bits)` : '–';
   const nx = expectedNext(m, 2);
   ui.sumNext.textContent = nx.length ? nx.map((n) => `${n.text || n.step} (${pct(n.probability)})`).join('; ') : '–';
@@ -313,7 +314,9 @@ function render() {
     const a = document.createElement('td');
     a.textContent = g.text || g.goal;
     const b = document.createElement('td');
-    b.textContent = pct(g.probability);
+    const finished = done.some((f) => f.goal === g.goal);
+    b.textContent = finished ? 'done' : pct(g.probability);
+    if (finished) tr.classList.add('done');
     tr.append(a, b);
     return tr;
   }));

@@ -33,6 +33,23 @@ export function goalsOf(belief) {
   return Array.isArray(belief?.goals) ? belief.goals : [];
 }
 
+// Goals the belief holds finished (issue 9), in the order they finished.
+export function finishedOf(belief) {
+  return Array.isArray(belief?.finished_goals) ? belief.finished_goals : [];
+}
+
+// The dashboard's "Most likely goal": the top goal in progress; once every
+// goal's mass is spent, the finished ones ("wash your hands: done") rather than
+// "none in progress".
+export function goalSummary(belief) {
+  const goals = goalsOf(belief);
+  const done = finishedOf(belief);
+  const top = goals.find((g) => g.probability > 0 && !done.some((f) => f.goal === g.goal)) || null;
+  if (top) return { top, text: top.text || top.goal };
+  if (done.length) return { top: null, text: done.map((f) => `${f.text || f.goal}: done`).join('; ') };
+  return { top: null, text: goals.length ? 'none in progress' : '–' };
+}
+
 function topCandidate(belief) {
   const c = belief?.current_step?.candidates;
   return Array.isArray(c) && c.length > 0 ? c[0] : null;

@@ -48,6 +48,7 @@ struct StepInference {
 struct StepSummary {
   std::vector<double> goal_probability;  // indexed like Domain::goals (§2.12, not normalised)
   std::vector<double> next_step_probability;  // indexed by StepId
+  std::vector<double> finished_probability;   // indexed like Domain::goals: mass of explanations that completed it
   std::size_t explanation_count = 0;
   bool wrong_step_handled = false;        // the exception path of §2.13 ran
   std::vector<AttributeId> bad_sensors;   // reliability below the cut-off (alert)

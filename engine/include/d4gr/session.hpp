@@ -76,6 +76,15 @@ struct Oracle {
   bool needs_help() const { return mistake || !sensed_all; }
 };
 
+// A goal the belief holds finished (most of its mass completed the goal's
+// last step): reported as done, never asked about or instructed toward.
+struct FinishedGoal {
+  int goal = 0;                 // index into Domain::goals
+  double probability = 0.0;     // mass of the explanations that completed it
+  std::int64_t step_index = 0;  // the session step at which it was first held finished
+  StepId finished_by = -1;      // the step that finished it (most likely), or -1
+};
+
 class Session {
  public:
   Session(std::shared_ptr<const Domain> domain, SessionConfig config, std::uint64_t seed);
@@ -94,13 +103,18 @@ class Session {
   std::int64_t step_index() const { return step_index_; }
   std::uint64_t seed() const { return seed_; }
 
-  // The most likely next steps toward the most likely goal (best first).
+  // Goals held finished, in the order they finished.
+  const std::vector<FinishedGoal>& finished_goals() const { return finished_; }
+  bool goal_finished(int goal) const;
+
+  // The most likely next steps toward the most likely unfinished goal (best first).
   std::vector<Instruction> next_instructions(std::size_t max_count = 3) const;
 
  private:
   Decision decide(const StepInference& inference, const std::optional<Oracle>& oracle);
   void close_open_question();
   void finish_with_answer(Answer a);
+  void note_finished_goals(StepId just_done);
 
   std::shared_ptr<const Domain> domain_;
   SessionConfig config_;
@@ -111,6 +125,7 @@ class Session {
   int reasks_ = 0;
   std::int64_t step_index_ = 0;
   bool surprised_before_ = false;  // the last step was unexpected and went unasked
+  std::vector<FinishedGoal> finished_;
 };
 
 }  // namespace d4gr

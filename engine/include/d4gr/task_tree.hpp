@@ -120,6 +120,7 @@ struct Explanation {
   std::vector<PendingStep> pending;  // steps this explanation expects next
   bool pending_stale = true;         // recompute `pending` at the end of the step
   std::uint64_t ongoing = 0;         // bit g: goal domain.goals[g] is ongoing
+  std::uint64_t finished = 0;        // bit g: goal domain.goals[g] was completed (reported, never asked about)
 };
 
 }  // namespace d4gr
