@@ -255,7 +255,7 @@ class D4grModel {
     StepId asked = -1;
     if (action > 0 && idx(action - 1) < s.odds.questions.size()) asked = s.odds.questions[idx(action - 1)];
     Outcome out;
-    out.reward = asked >= 0 ? s.odds.ask_reward(reward_, asked) : s.odds.wait_reward(reward_);
+    out.reward = asked >= 0 ? s.odds.ask_reward(reward_, asked) - config_.question_cost : s.odds.wait_reward(reward_);
     std::optional<Answer> answer;
     if (asked >= 0) {
       const double p_yes = asked == s.true_step ? config_.answer_accuracy : 1.0 - config_.answer_accuracy;
@@ -289,7 +289,7 @@ class D4grModel {
     int best = 0;
     double best_reward = odds.wait_reward(reward_);
     for (std::size_t q = 0; q < odds.questions.size(); ++q) {
-      const double r = odds.ask_reward(reward_, odds.questions[q]);
+      const double r = odds.ask_reward(reward_, odds.questions[q]) - config_.question_cost;
       if (r > best_reward) best_reward = r, best = static_cast<int>(q) + 1;
     }
     return best;

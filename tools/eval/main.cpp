@@ -3,7 +3,7 @@
 //   d4gr-eval --domain kitchen|blocks[,..] --policy htn[,greedy,random_ask,d4gr,always_ask,ask_when_needed]
 //             --reliability 0.8,0.9,0.95,0.99 --trials N --seed S [--case K]
 //             [--format table|csv|json] [--out DIR] [--plot DIR]
-//             [--simulations N] [--sweep-simulations 6,50,200,1000] [--ask-rate P|d4gr] [--exploration C]
+//             [--simulations N] [--sweep-simulations 6,50,200,1000] [--ask-rate P|d4gr] [--exploration C] [--question-cost Q]
 //
 // --ask-rate: random_ask's share of steps with a question; "d4gr" (the
 // default) uses D4GR's question frequency in the same domain and reliability
@@ -80,6 +80,7 @@ struct Options {
   fs::path domain_dir = D4GR_DEFAULT_DOMAINS;
   std::optional<int> simulations;
   std::optional<double> exploration;
+  std::optional<double> question_cost;
   std::vector<int> sweep;
   std::optional<double> ask_rate;  // none: D4GR's own rate
 };
@@ -133,6 +134,7 @@ Options parse(int argc, char** argv) {
     else if (flag == "--domains") o.domain_dir = value();
     else if (flag == "--simulations") o.simulations = static_cast<int>(parse_number(value(), flag));
     else if (flag == "--exploration") o.exploration = parse_number(value(), flag);
+    else if (flag == "--question-cost") o.question_cost = parse_number(value(), flag);
     else if (flag == "--sweep-simulations") {
       for (const auto& s : split(value())) o.sweep.push_back(static_cast<int>(parse_number(s, flag)));
     } else if (flag == "--ask-rate") {
@@ -198,6 +200,7 @@ int main(int argc, char** argv) {
   settings.seed = o.seed;
   if (o.simulations) settings.session.planner.simulations = *o.simulations;
   if (o.exploration) settings.session.planner.exploration = *o.exploration;
+  if (o.question_cost) settings.session.planner.question_cost = *o.question_cost;
 
   if (!o.sweep.empty()) {
     std::vector<eval::SweepRow> rows;

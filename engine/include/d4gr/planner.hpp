@@ -74,6 +74,7 @@ struct PlannerConfig {
   double spurious_reading_probability = 0.01;  // a reading no effect of the step explains
   double answer_accuracy = 0.99;           // the paper's language table
   int simulated_explanation_cap = 4;       // most probable explanations a simulated belief keeps per step
+  double question_cost = 0.0;              // planning only: what troubling the person with a question costs
   double min_question_effect = 0.0;        // > 0: a question whose answers move the goal / next-step prediction
                                            // less than this (total variation) is not asked (off: docs/engine.md)
 };
