@@ -47,8 +47,8 @@ void play(benchmark::State& state, const std::string& domain_name, int case_numb
   SessionConfig config;
   config.policy = policy;
   config.sensor_reliability = r;
-  config.planner.simulations = sims;
-  config.planner.max_depth = 19;
+  if (sims >= 0) config.planner.simulations = sims;  // < 0: the shipped default budget
+  sims = config.planner.simulations;
   // Pre-draw the sensor readings so the world simulation is not timed.
   World world(l.domain, r, 99);
   std::vector<std::vector<SensorReading>> readings;
@@ -88,6 +88,9 @@ BENCHMARK_CAPTURE(BM_RecognitionStep, blocks_r0.8, std::string("blocks"), 9, 0.8
 BENCHMARK_CAPTURE(BM_RecognitionStep, blocks_r0.99, std::string("blocks"), 9, 0.99)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_D4grDecision, kitchen_r0.8_sims6, std::string("kitchen"), 11, 0.8, 6)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_D4grDecision, blocks_r0.8_sims6, std::string("blocks"), 9, 0.8, 6)->Unit(benchmark::kMicrosecond);
+// The shipped default budget (issue 9: median per step <= 1.5 ms kitchen, <= 3 ms blocks).
+BENCHMARK_CAPTURE(BM_D4grDecision, kitchen_r0.8_default, std::string("kitchen"), 11, 0.8, -1)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_D4grDecision, blocks_r0.8_default, std::string("blocks"), 9, 0.8, -1)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_D4grDecision, kitchen_r0.8_sims200, std::string("kitchen"), 11, 0.8, 200)->Unit(benchmark::kMicrosecond);
 
 }  // namespace

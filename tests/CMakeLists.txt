@@ -20,3 +20,7 @@ endif()
 
 # The research CLI's argument errors exit with code 2.
 add_test(NAME eval_cli_errors COMMAND ${PROJECT_SOURCE_DIR}/tests/tools/eval_cli_test.sh $<TARGET_FILE:d4gr-eval>)
+# The published figures reproduce at HEAD (a few rows of docs/results.csv).
+add_test(NAME results_reproduce COMMAND ${PROJECT_SOURCE_DIR}/tests/tools/results_reproduce_test.sh $<TARGET_FILE:d4gr-eval>
+         ${PROJECT_SOURCE_DIR}/docs/results.csv)
+set_tests_properties(results_reproduce PROPERTIES TIMEOUT 120)
