@@ -361,6 +361,9 @@ PlanResult plan_d4gr(const Recognizer& belief, const StepInference& inference, c
     pc.discount = config.discount;
     Pouct<D4grModel> pouct(model, pc);
     action = pouct.plan(rng);
+    // The search may keep quiet or change the question, not add one the
+    // belief's immediate odds do not support (measured: docs/engine.md).
+    if (config.search_only_refines && action > 0 && model.myopic_action(model.odds()) == 0) action = 0;
     result.action_values = pouct.root_values();
     result.action_visits = pouct.root_visits();
     result.simulations = pouct.simulations_run();

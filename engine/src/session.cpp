@@ -191,6 +191,9 @@ std::vector<Instruction> Session::next_instructions(std::size_t max_count) const
     if (!goal_finished(static_cast<int>(i)) && summary.goal_probability[i] > 0.0 &&
         (g < 0 || summary.goal_probability[i] > summary.goal_probability[idx(g)]))
       g = static_cast<int>(i);
+  // Nothing in progress after a finished task: nothing to instruct (not the
+  // first step of some other task the person never began).
+  if (g < 0 && !finished_.empty()) return {};
   if (g >= 0) {
     const MethodId goal = d.goals[idx(g)];
     for (const auto& e : recognizer_.explanations()) {

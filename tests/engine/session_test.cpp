@@ -203,6 +203,49 @@ TEST(AnswerUpdate, PaperTableIsStrongerThanTheFinalCodesReweighting) {
   EXPECT_GT(paper, 0.95);
 }
 
+// Issue 9: with perfect sensors and an expected step, there is nothing to ask
+// (the belief is sure the step went fine), with or without a search.
+TEST(QuietWhenSure, PerfectSensorsAndExpectedStepsNeverAsk) {
+  const auto d = load_domain("kitchen");
+  for (int sims : {0, 50}) {
+    auto config = with_policy(PolicyKind::d4gr);
+    config.sensor_reliability = 1.0;
+    config.planner.simulations = sims;
+    Session s(d, config, 5);
+    for (const char* step : {"turn_on_faucet_1", "use_soap", "rinse_hand", "turn_off_faucet_1", "dry_hand"})
+      EXPECT_EQ(s.observe(effects_of(*d, step)).decision.kind, DecisionKind::wait) << step << " sims " << sims;
+  }
+}
+
+// Issue 9, kitchen case 7 with perfect sensors: after the hands are dried the
+// task is over; no question about the kettle, no instruction to turn on the faucet.
+TEST(QuietWhenSure, NeverAsksOrInstructsAboutAFinishedTask) {
+  const auto d = load_domain("kitchen");
+  const auto scenarios = api::load_scenario_dir(D4GR_SOURCE_DIR "/domains/scenarios/kitchen", *d);
+  auto config = with_policy(PolicyKind::d4gr);
+  config.sensor_reliability = 1.0;
+  for (const auto& sc : scenarios) {
+    if (sc.case_number != 7) continue;
+    Session s(d, config, 1);
+    bool finished = false;
+    for (const auto& step : sc.steps) {
+      std::vector<SensorReading> readings;
+      for (const auto& e : d->steps[static_cast<std::size_t>(step.step)].effect) readings.push_back({e.attribute, e.value});
+      const auto out = s.observe(readings);
+      if (finished) {
+        EXPECT_EQ(out.decision.kind, DecisionKind::wait) << "asked after the task was over";
+      }
+      if (out.decision.question) {
+        const auto a = s.answer(out.decision.question->step == step.step ? Answer::yes : Answer::no);
+        if (finished && a.decision.instruction) ADD_FAILURE() << "instructed " << a.decision.instruction->text;
+      }
+      finished = finished || !s.finished_goals().empty();
+    }
+    EXPECT_TRUE(finished);
+    for (const auto& i : s.next_instructions(3)) EXPECT_NE(i.step, *d->find_step("turn_on_faucet_1"));
+  }
+}
+
 TEST(Determinism, SameSeedSameDecisionsAndBeliefs) {
   const auto d = load_domain("kitchen");
   auto config = with_policy(PolicyKind::d4gr);

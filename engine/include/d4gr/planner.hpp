@@ -63,18 +63,20 @@ struct RewardTable {
 };
 
 struct PlannerConfig {
-  int simulations = 50;                    // per decision: the knee of the budget sweep (docs/results.md)
+  int simulations = 0;                     // per decision; 0: the exact one-step decision on the belief's
+                                           // expected reward, which measured best (docs/engine.md)
   std::optional<double> time_budget_ms;    // optional wall-clock cap (makes runs timing dependent)
   int max_depth = 19;                      // tree depth (the paper's d)
   int rollout_depth = 4;                   // steps of a leaf rollout (variance control)
-  double exploration = 1.0;                // UCB1 constant c
+  double exploration = 10.0;               // UCB1 constant c, on the scale of the rewards (+5 .. -10)
   double discount = 0.95;
   int max_questions = 3;                   // candidate questions: the k most expected steps
   double mistake_probability = 0.05;       // person takes a random step
   double spurious_reading_probability = 0.01;  // a reading no effect of the step explains
   double answer_accuracy = 0.99;           // the paper's language table
   int simulated_explanation_cap = 4;       // most probable explanations a simulated belief keeps per step
-  double question_cost = 0.0;              // planning only: what troubling the person with a question costs
+  bool search_only_refines = true;         // the search may veto or change a question, not add one
+  double question_cost = 4.0;              // planning only: what troubling the person with a question costs
   double min_question_effect = 0.0;        // > 0: a question whose answers move the goal / next-step prediction
                                            // less than this (total variation) is not asked (off: docs/engine.md)
 };
