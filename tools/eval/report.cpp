@@ -193,7 +193,9 @@ void accuracy_table(std::ostringstream& out, const std::vector<CaseResult>& resu
 std::string to_tables(const std::vector<CaseResult>& results, const RunInfo& info) {
   std::ostringstream out;
   out << "# d4gr-eval results\n\nseed " << info.seed << ", " << info.trials
-      << " trials per case and reliability; D4GR planner: " << info.simulations << " simulations, depth " << info.max_depth
+      << " trials per case and reliability; D4GR planner: "
+      << (info.simulations > 0 ? std::to_string(info.simulations) + " POUCT simulations, depth " + std::to_string(info.max_depth)
+                               : std::string("the exact one-step decision on the belief's expected reward (0 simulations)"))
       << ". Accuracies are means over the category's cases (paper notebook convention); brackets: 95 % bootstrap\n"
          "intervals over case x trial (1000 resamples, seeded). A step *needs help* when the scenario labels it a\n"
          "mistake or a sensor missed one of its effects; the return (+5 / -5 / -5 / -10) is scored against that truth\n"
