@@ -292,7 +292,8 @@ std::string plot(const std::vector<CaseResult>& results, const std::filesystem::
       std::ofstream data(base.string() + ".dat");
       int block = 0;
       std::ofstream gp(base.string() + ".gp");
-      gp << "set terminal pngcairo size 1200,900 font 'sans,11'\nset output '" << base.string() << ".png'\n"
+      // noenhanced: policy names such as random_ask are printed as they are, not with subscripts.
+      gp << "set terminal pngcairo noenhanced size 1200,900 font 'sans,11'\nset output '" << base.string() << ".png'\n"
          << "set multiplot layout 2,2 title '" << d << ": " << metric_name
          << " accuracy vs sensor reliability (means over each category of cases, 95 % intervals)'\n"
          << "set grid\nset yrange [0:1.05]\nset xlabel 'sensor reliability'\nset ylabel '" << metric_name
