@@ -8,7 +8,7 @@
 //     person just took: from the step posterior when the sensors explain it,
 //     otherwise (mass otherHappen) an expected step whose sensors missed (from
 //     the prior) or, with `mistake_share`, a step outside the plan;
-//   - actions: wait, or ask about the k-th most expected step (k < max_questions);
+//   - actions: wait, or ask about the k-th step most likely to have needed help (k < max_questions);
 //   - observation: the answer, yes with `answer_accuracy` when asked about the
 //     true step and no with `answer_accuracy` otherwise (the paper's table);
 //     no answer when waiting;
@@ -17,24 +17,22 @@
 //     step drawn from the belief's pending steps (a random step with
 //     probability `mistake_probability`), and each effect is sensed with the
 //     sensor's reliability.
-// Reward (RewardTable, default the paper's final code's values, §4.6): +5 for
-// asking about the true step when the step went wrong, -5 for asking about
-// another step then, -5 for waiting through it, -10 for asking when all is
-// well, 0 for waiting when all is well. What "went wrong" means is the
-// table's `wrong_means`:
-//   needs_help (default): the person made a mistake (a step the belief did not
-//     expect) or the sensors missed one of the step's effects — the two cases
-//     in which the recogniser goes astray without help. It is latent: the
-//     planner infers it from the readings with the sensor model (each effect
-//     is sensed with its reliability; a reading no candidate explains is
-//     spurious with `spurious_reading_probability`).
-//   other_happen (the research code): the step was not expected or
-//     otherHappen passed the threshold — observable, so asking always wins
-//     then and the policy reduces to the greedy one.
+// Reward (RewardTable, the paper's final code's values, §4.6): +5 for asking
+// about the true step when the step needed help, -5 for asking about another
+// step then, -5 for waiting through it, -10 for asking when all was well, 0
+// for waiting when all was well. A step needs help when it was a mistake or a
+// sensor missed one of its effects — latent. Every action is credited its
+// expected reward under the belief's exact odds (StepOdds in planner.cpp:
+// P(needs help) and P(needs help, the step was s) from the joint above), not
+// the sampled state's, minus `question_cost` for a question. Questions are
+// about the steps most likely to have needed help. A belief that lost track
+// (no goal mass, or surprised by the previous, unasked step) takes an
+// unexpected step for its own error rather than the person's mistake.
 //
-// Weak spots: the value of a question comes mostly from its immediate reward;
-// the future effect (a repaired belief) is estimated from few samples at the
-// paper's 6 simulations. The parameter that matters most is `simulations`.
+// The default (`simulations = 0`) is the exact one-step decision: the action
+// with the highest expected immediate reward. With simulations > 0, POUCT
+// searches the same model (rollouts follow the one-step decision); measured
+// in docs/engine.md, it did not improve on the one-step decision.
 #pragma once
 
 #include <cstdint>
