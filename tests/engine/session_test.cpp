@@ -175,6 +175,31 @@ TEST(AnswerUpdate, YesFavoursExplanationsExpectingTheStep) {
   EXPECT_EQ(s.belief().summary().predicted_next_step(), *d->find_step("turn_off_faucet_1"));
 }
 
+// Issue 9: the answer's likelihood counts once. On an ambiguous step (soap or
+// kettle), "no, I didn't use the soap" moves the odds of washing against the
+// other goals by the table's 0.01 / 0.99 (about 1 : 99), not its square (1 : 9,801).
+TEST(AnswerUpdate, AnAnswerCountsOnce) {
+  const auto d = load_domain("kitchen");
+  auto ambiguous = [&](Recognizer& r) {
+    r.complete(r.infer(effects_of(*d, "turn_on_faucet_1")));
+    auto readings = effects_of(*d, "use_soap");
+    for (const auto& e : effects_of(*d, "add_water_kettle_1")) readings.push_back(e);
+    return r.infer(readings);
+  };
+  auto washing_odds = [](const Recognizer& r) {
+    const auto& g = r.summary().goal_probability;  // wash, tea, coffee
+    return g[0] / (g[1] + g[2]);
+  };
+  Recognizer unasked(d, RecognitionConfig::paper(), 0.9), denied(d, RecognitionConfig::paper(), 0.9);
+  unasked.complete(ambiguous(unasked));
+  const auto inf = ambiguous(denied);
+  ASSERT_FALSE(inf.wrong_step_suspected);
+  complete_step(denied, inf, Answer::no, *d->find_step("use_soap"), AnswerModel::paper());
+  const double factor = washing_odds(denied) / washing_odds(unasked);
+  EXPECT_GT(factor, 1.0 / 300.0);
+  EXPECT_LT(factor, 1.0 / 30.0);
+}
+
 TEST(AnswerUpdate, PaperTableIsStrongerThanTheFinalCodesReweighting) {
   // After turn_on_faucet_1 the sensors report both use_soap's and
   // add_water_kettle_1's effects: the step is ambiguous. "Yes, I used the soap"
