@@ -257,9 +257,10 @@ class D4grModel {
     Outcome out;
     out.reward = asked >= 0 ? s.odds.ask_reward(reward_, asked) - config_.question_cost : s.odds.wait_reward(reward_);
     std::optional<Answer> answer;
+    const double u = rng.uniform();  // drawn for every action, so that actions share the rest of the stream
     if (asked >= 0) {
       const double p_yes = asked == s.true_step ? config_.answer_accuracy : 1.0 - config_.answer_accuracy;
-      answer = rng.uniform() < p_yes ? Answer::yes : Answer::no;
+      answer = u < p_yes ? Answer::yes : Answer::no;
       out.observation = *answer == Answer::yes ? 1 : 2;
     }
     complete_step(s.belief, s.inference, answer, asked, answers_);
@@ -349,8 +350,35 @@ PlanResult plan_d4gr(const Recognizer& belief, const StepInference& inference, c
   // could change it: it has lost track, and the question would be noise): wait.
   if (model.odds().questions.empty() || inference.candidates.empty()) return result;
   int action = 0;
-  if (config.simulations <= 0) {
-    action = model.myopic_action(model.odds());  // no search: the best immediate reward
+  // How far the best question is from waiting in immediate reward: a clear
+  // call needs no lookahead.
+  double margin = -1e300;
+  for (StepId q : model.odds().questions)
+    margin = std::max(margin, model.odds().ask_reward(reward, q) - config.question_cost - model.odds().wait_reward(reward));
+  if (config.lookahead_samples > 0 && std::abs(margin) <= config.lookahead_margin) {
+    // Paired lookahead: every action is tried from the same sampled states
+    // with the same random stream, then the one-step decision is followed for
+    // `rollout_depth` steps; differences between actions are then due to the
+    // actions, not to the sampled futures.
+    const int n = model.action_count();
+    std::vector<double> value(static_cast<std::size_t>(n), 0.0);
+    for (int i = 0; i < config.lookahead_samples; ++i) {
+      const std::uint64_t seed = rng();
+      Rng draw(seed);
+      const D4grState root = model.sample_root(draw);
+      for (int a = 0; a < n; ++a) {
+        D4grState st = root;
+        Rng stream(seed ^ 0x632be59bd9b4e019ULL);
+        double total = model.step(st, a, stream).reward, g = config.discount;
+        for (int t = 0; t < config.rollout_depth; ++t, g *= config.discount) total += g * model.step(st, model.myopic_action(st.odds), stream).reward;
+        value[static_cast<std::size_t>(a)] += total;
+      }
+    }
+    action = static_cast<int>(std::max_element(value.begin(), value.end()) - value.begin());
+    for (auto& v : value) v /= config.lookahead_samples;
+    result.action_values = value;
+  } else if (config.simulations <= 0) {
+    action = model.myopic_action(model.odds());  // no search (or a clear call): the best immediate reward
   } else {
     PouctConfig pc;
     pc.simulations = config.simulations;

@@ -81,6 +81,8 @@ struct Options {
   std::optional<int> simulations;
   std::optional<double> exploration;
   std::optional<double> question_cost;
+  std::optional<int> lookahead;
+  std::optional<double> lookahead_margin;
   std::vector<int> sweep;
   std::optional<double> ask_rate;  // none: D4GR's own rate
 };
@@ -135,6 +137,8 @@ Options parse(int argc, char** argv) {
     else if (flag == "--simulations") o.simulations = static_cast<int>(parse_number(value(), flag));
     else if (flag == "--exploration") o.exploration = parse_number(value(), flag);
     else if (flag == "--question-cost") o.question_cost = parse_number(value(), flag);
+    else if (flag == "--lookahead") o.lookahead = static_cast<int>(parse_number(value(), flag));
+    else if (flag == "--lookahead-margin") o.lookahead_margin = parse_number(value(), flag);
     else if (flag == "--sweep-simulations") {
       for (const auto& s : split(value())) o.sweep.push_back(static_cast<int>(parse_number(s, flag)));
     } else if (flag == "--ask-rate") {
@@ -201,6 +205,8 @@ int main(int argc, char** argv) {
   if (o.simulations) settings.session.planner.simulations = *o.simulations;
   if (o.exploration) settings.session.planner.exploration = *o.exploration;
   if (o.question_cost) settings.session.planner.question_cost = *o.question_cost;
+  if (o.lookahead) settings.session.planner.lookahead_samples = *o.lookahead;
+  if (o.lookahead_margin) settings.session.planner.lookahead_margin = *o.lookahead_margin;
 
   if (!o.sweep.empty()) {
     std::vector<eval::SweepRow> rows;

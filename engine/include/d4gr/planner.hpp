@@ -29,10 +29,14 @@
 // (no goal mass, or surprised by the previous, unasked step) takes an
 // unexpected step for its own error rather than the person's mistake.
 //
-// The default (`simulations = 0`) is the exact one-step decision: the action
-// with the highest expected immediate reward. With simulations > 0, POUCT
-// searches the same model (rollouts follow the one-step decision); measured
-// in docs/engine.md, it did not improve on the one-step decision.
+// The default is the exact one-step decision — the action with the highest
+// expected immediate reward — except at close calls (asking and waiting
+// within `lookahead_margin`), where a paired lookahead decides: every action
+// is tried from the same `lookahead_samples` sampled states with the same
+// random stream, then the one-step decision is followed for `rollout_depth`
+// steps. With lookahead_samples = 0 and simulations > 0, POUCT searches the
+// same model instead; measured in docs/engine.md, it did not improve on the
+// one-step decision.
 #pragma once
 
 #include <cstdint>
@@ -73,6 +77,8 @@ struct PlannerConfig {
   double spurious_reading_probability = 0.01;  // a reading no effect of the step explains
   double answer_accuracy = 0.99;           // the paper's language table
   int simulated_explanation_cap = 4;       // most probable explanations a simulated belief keeps per step
+  int lookahead_samples = 8;               // > 0: paired lookahead over sampled states (docs/engine.md) ...
+  double lookahead_margin = 1.5;           // ... when the immediate rewards of asking and waiting are this close
   bool search_only_refines = true;         // the search may veto or change a question, not add one
   double question_cost = 4.0;              // planning only: what troubling the person with a question costs
   double min_question_effect = 0.0;        // > 0: a question whose answers move the goal / next-step prediction
