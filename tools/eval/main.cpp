@@ -215,6 +215,8 @@ int main(int argc, char** argv) {
         for (int sims : o.sweep) {
           EvalSettings s = settings;
           s.session.planner.simulations = sims;
+          // 0: the shipped decision; > 0: POUCT alone (no lookahead), to compare.
+          if (sims > 0) s.session.planner.lookahead_samples = 0;
           std::vector<CaseResult> results;
           for (const auto& sc : d.scenarios) results.push_back(evaluate_case(d.domain, sc, PolicyKind::d4gr, r, s, clock));
           rows.push_back(eval::summarise_sweep(d.domain->name, r, sims, results));
@@ -254,7 +256,8 @@ int main(int argc, char** argv) {
     results.insert(results.end(), mine.begin(), mine.end());
   }
 
-  const eval::RunInfo info{o.seed, o.trials, settings.session.planner.simulations, settings.session.planner.max_depth};
+  const eval::RunInfo info{o.seed, o.trials, settings.session.planner.simulations, settings.session.planner.max_depth,
+                           settings.session.planner.lookahead_samples};
   std::string text;
   if (o.format == "json") text = eval::to_json(results, info);
   else if (o.format == "csv") text = eval::to_csv(results);

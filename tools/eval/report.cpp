@@ -194,8 +194,11 @@ std::string to_tables(const std::vector<CaseResult>& results, const RunInfo& inf
   std::ostringstream out;
   out << "# d4gr-eval results\n\nseed " << info.seed << ", " << info.trials
       << " trials per case and reliability; D4GR planner: "
-      << (info.simulations > 0 ? std::to_string(info.simulations) + " POUCT simulations, depth " + std::to_string(info.max_depth)
-                               : std::string("the exact one-step decision on the belief's expected reward (0 simulations)"))
+      << (info.lookahead_samples > 0
+              ? "the exact one-step decision on the belief's expected reward, with a paired lookahead (" +
+                    std::to_string(info.lookahead_samples) + " sampled states) at close calls"
+          : info.simulations > 0 ? std::to_string(info.simulations) + " POUCT simulations, depth " + std::to_string(info.max_depth)
+                                 : std::string("the exact one-step decision on the belief's expected reward"))
       << ". Accuracies are means over the category's cases (paper notebook convention); brackets: 95 % bootstrap\n"
          "intervals over case x trial (1000 resamples, seeded). A step *needs help* when the scenario labels it a\n"
          "mistake or a sensor missed one of its effects; the return (+5 / -5 / -5 / -10) is scored against that truth\n"

@@ -17,6 +17,7 @@ struct RunInfo {
   int trials = 0;
   int simulations = 0;
   int max_depth = 0;
+  int lookahead_samples = 0;
 };
 
 std::string to_tables(const std::vector<CaseResult>& results, const RunInfo& info);
