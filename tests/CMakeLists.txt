@@ -29,3 +29,7 @@ if(Python3_Interpreter_FOUND)
            COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/tools/replay_traces.py $<TARGET_FILE:d4gr-eval>
                    ${PROJECT_SOURCE_DIR}/tests/engine/traces)
 endif()
+# The published figures reproduce at HEAD (a few rows of docs/results.csv).
+add_test(NAME results_reproduce COMMAND ${PROJECT_SOURCE_DIR}/tests/tools/results_reproduce_test.sh $<TARGET_FILE:d4gr-eval>
+         ${PROJECT_SOURCE_DIR}/docs/results.csv)
+set_tests_properties(results_reproduce PROPERTIES TIMEOUT 120)

@@ -130,6 +130,8 @@ Result<CreateSession> parse_create_session(const json& body, const JsonLimits& /
   if (auto it = body.find("policy"); it != body.end()) {
     if (!it->is_string()) return wrong_type("/policy", "a string", *it);
     auto p = policy_from_string(it->get_ref<const std::string&>());
+    // random_ask and ask_when_needed are the evaluation's controls (the latter needs the simulator's truth).
+    if (p && (*p == PolicyKind::random_ask || *p == PolicyKind::ask_when_needed)) p.reset();
     if (!p)
       return Problem{errc::invalid_value,
                      "/policy \"" + it->get<std::string>() + "\" is not one of d4gr, htn, always_ask, greedy", "/policy"};
@@ -405,6 +407,19 @@ json belief_json(const Session& session, const StepInference* last, bool with_wo
     j["next_steps"] = std::move(next);
   }
 
+  // Goals held finished (issue 9): reported as done rather than vanishing at 0 %.
+  {
+    json done = json::array();
+    for (const auto& f : session.finished_goals()) {
+      const MethodId m = d.goals[static_cast<std::size_t>(f.goal)];
+      done.push_back({{"goal", method_name(d, m)},
+                      {"text", d.methods[static_cast<std::size_t>(m)].text},
+                      {"step", f.step_index},
+                      {"finished_by", f.finished_by >= 0 ? json(d.steps[static_cast<std::size_t>(f.finished_by)].name) : json(nullptr)},
+                      {"probability", f.probability}});
+    }
+    j["finished_goals"] = std::move(done);
+  }
   j["explanation_count"] = s.explanation_count;
   j["wrong_step_handled"] = s.wrong_step_handled;
   j["restarted"] = s.restarted;

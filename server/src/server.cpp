@@ -188,7 +188,7 @@ int run_server(const Config& config, logger& log) {
       // the deadline is kept for the close handshakes, so every client gets its
       // 1001 even when steps were still queued.
       const auto close_grace = std::min<std::chrono::steady_clock::duration>(
-          std::chrono::seconds(2), std::chrono::seconds(cfg.shutdown_timeout_s) / 2);
+          std::chrono::seconds(2), std::chrono::milliseconds(cfg.shutdown_timeout_s * 1000 / 2));
       wait_until(ioc, [&] { return sctx.in_flight.load() == 0; }, deadline - close_grace, [&, deadline](bool finished) {
         if (!finished) log.warn("shutdown: steps still in flight at the deadline", {{"in_flight", sctx.in_flight.load()}});
         for (auto& ws : state->websockets()) ws->finish(1001, "server shutting down", /*urgent=*/true);

@@ -43,12 +43,33 @@ TEST(Policies, AlwaysAskAsksEveryStepAboutTheTrueStepWithAnOracle) {
   Session s(d, with_policy(PolicyKind::always_ask), 1);
   for (const char* step : {"turn_on_faucet_1", "use_soap"}) {
     const StepId truth = *d->find_step(step);
-    const auto out = s.observe(effects_of(*d, step), std::nullopt, Oracle{truth, true});
+    const auto out = s.observe(effects_of(*d, step), std::nullopt, Oracle{truth});
     ASSERT_EQ(out.decision.kind, DecisionKind::ask);
     EXPECT_EQ(out.decision.question->step, truth);
     EXPECT_FALSE(out.step_completed);
     EXPECT_TRUE(s.answer("yes").applied);
   }
+}
+
+// Issue 9: a finished goal is reported as done instead of vanishing from the belief.
+TEST(FinishedGoals, WashedHandsIsReportedDoneWithItsStep) {
+  const auto d = load_domain("kitchen");
+  auto config = with_policy(PolicyKind::htn);
+  config.sensor_reliability = 1.0;
+  Session s(d, config, 1);
+  for (const char* step : {"turn_on_faucet_1", "use_soap", "rinse_hand", "turn_off_faucet_1"}) {
+    s.observe(effects_of(*d, step));
+    EXPECT_TRUE(s.finished_goals().empty()) << step;
+  }
+  s.observe(effects_of(*d, "dry_hand"));
+  ASSERT_EQ(s.finished_goals().size(), 1u);
+  const FinishedGoal& f = s.finished_goals().front();
+  EXPECT_EQ(d->methods[static_cast<std::size_t>(d->goals[static_cast<std::size_t>(f.goal)])].name, "wash_hand");
+  EXPECT_EQ(f.step_index, 5);
+  EXPECT_EQ(f.finished_by, *d->find_step("dry_hand"));
+  EXPECT_GT(f.probability, 0.5);
+  // Never instructed toward the finished task again.
+  for (const auto& i : s.next_instructions(3)) EXPECT_NE(i.step, *d->find_step("use_soap"));
 }
 
 TEST(Policies, GreedyAsksOnlyWhenAWrongStepIsSuspected) {
@@ -157,6 +178,31 @@ TEST(AnswerUpdate, YesFavoursExplanationsExpectingTheStep) {
   EXPECT_EQ(s.belief().summary().predicted_next_step(), *d->find_step("turn_off_faucet_1"));
 }
 
+// Issue 9: the answer's likelihood counts once. On an ambiguous step (soap or
+// kettle), "no, I didn't use the soap" moves the odds of washing against the
+// other goals by the table's 0.01 / 0.99 (about 1 : 99), not its square (1 : 9,801).
+TEST(AnswerUpdate, AnAnswerCountsOnce) {
+  const auto d = load_domain("kitchen");
+  auto ambiguous = [&](Recognizer& r) {
+    r.complete(r.infer(effects_of(*d, "turn_on_faucet_1")));
+    auto readings = effects_of(*d, "use_soap");
+    for (const auto& e : effects_of(*d, "add_water_kettle_1")) readings.push_back(e);
+    return r.infer(readings);
+  };
+  auto washing_odds = [](const Recognizer& r) {
+    const auto& g = r.summary().goal_probability;  // wash, tea, coffee
+    return g[0] / (g[1] + g[2]);
+  };
+  Recognizer unasked(d, RecognitionConfig::paper(), 0.9), denied(d, RecognitionConfig::paper(), 0.9);
+  unasked.complete(ambiguous(unasked));
+  const auto inf = ambiguous(denied);
+  ASSERT_FALSE(inf.wrong_step_suspected);
+  complete_step(denied, inf, Answer::no, *d->find_step("use_soap"), AnswerModel::paper());
+  const double factor = washing_odds(denied) / washing_odds(unasked);
+  EXPECT_GT(factor, 1.0 / 300.0);
+  EXPECT_LT(factor, 1.0 / 30.0);
+}
+
 TEST(AnswerUpdate, PaperTableIsStrongerThanTheFinalCodesReweighting) {
   // After turn_on_faucet_1 the sensors report both use_soap's and
   // add_water_kettle_1's effects: the step is ambiguous. "Yes, I used the soap"
@@ -183,6 +229,49 @@ TEST(AnswerUpdate, PaperTableIsStrongerThanTheFinalCodesReweighting) {
   EXPECT_GT(final_code, unasked);
   EXPECT_GT(paper, final_code);
   EXPECT_GT(paper, 0.95);
+}
+
+// Issue 9: with perfect sensors and an expected step, there is nothing to ask
+// (the belief is sure the step went fine), with or without a search.
+TEST(QuietWhenSure, PerfectSensorsAndExpectedStepsNeverAsk) {
+  const auto d = load_domain("kitchen");
+  for (int sims : {0, 50}) {
+    auto config = with_policy(PolicyKind::d4gr);
+    config.sensor_reliability = 1.0;
+    config.planner.simulations = sims;
+    Session s(d, config, 5);
+    for (const char* step : {"turn_on_faucet_1", "use_soap", "rinse_hand", "turn_off_faucet_1", "dry_hand"})
+      EXPECT_EQ(s.observe(effects_of(*d, step)).decision.kind, DecisionKind::wait) << step << " sims " << sims;
+  }
+}
+
+// Issue 9, kitchen case 7 with perfect sensors: after the hands are dried the
+// task is over; no question about the kettle, no instruction to turn on the faucet.
+TEST(QuietWhenSure, NeverAsksOrInstructsAboutAFinishedTask) {
+  const auto d = load_domain("kitchen");
+  const auto scenarios = api::load_scenario_dir(D4GR_SOURCE_DIR "/domains/scenarios/kitchen", *d);
+  auto config = with_policy(PolicyKind::d4gr);
+  config.sensor_reliability = 1.0;
+  for (const auto& sc : scenarios) {
+    if (sc.case_number != 7) continue;
+    Session s(d, config, 1);
+    bool finished = false;
+    for (const auto& step : sc.steps) {
+      std::vector<SensorReading> readings;
+      for (const auto& e : d->steps[static_cast<std::size_t>(step.step)].effect) readings.push_back({e.attribute, e.value});
+      const auto out = s.observe(readings);
+      if (finished) {
+        EXPECT_EQ(out.decision.kind, DecisionKind::wait) << "asked after the task was over";
+      }
+      if (out.decision.question) {
+        const auto a = s.answer(out.decision.question->step == step.step ? Answer::yes : Answer::no);
+        if (finished && a.decision.instruction) ADD_FAILURE() << "instructed " << a.decision.instruction->text;
+      }
+      finished = finished || !s.finished_goals().empty();
+    }
+    EXPECT_TRUE(finished);
+    for (const auto& i : s.next_instructions(3)) EXPECT_NE(i.step, *d->find_step("turn_on_faucet_1"));
+  }
 }
 
 TEST(Determinism, SameSeedSameDecisionsAndBeliefs) {

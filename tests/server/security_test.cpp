@@ -476,11 +476,11 @@ TEST(SecurityShutdown, ABackloggedSigtermStillSends1001BeforeTheDeadline) {
   // Enough queued planning that the steps in flight outlast the deadline.
   server_process s;
   const std::string tok = s.create_token("admin");
-  ASSERT_TRUE(s.start({"--events-per-second", "100000", "--events-burst", "100000", "--shutdown-timeout", "2",
+  ASSERT_TRUE(s.start({"--events-per-second", "100000", "--events-burst", "100000", "--shutdown-timeout", "1",
                        "--workers", "1", "--max-sessions-per-user", "100"}))
       << s.log();
   std::vector<std::unique_ptr<ws_client>> clients;
-  for (int i = 0; i < 16; ++i) {
+  for (int i = 0; i < 64; ++i) {
     http_client c(s.port());
     auto r = c.post("/v1/sessions", json{{"domain", "kitchen"}, {"policy", "d4gr"}, {"user_id", "u"}}, tok);
     ASSERT_EQ(r.status, 201) << r.body;
@@ -494,11 +494,16 @@ TEST(SecurityShutdown, ABackloggedSigtermStillSends1001BeforeTheDeadline) {
   ASSERT_TRUE(clients.back()->read());
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   ASSERT_EQ(::kill(s.pid(), SIGTERM), 0);
-  for (auto& ws : clients) {
-    while (ws->read(std::chrono::seconds(10))) {
-    }
-    EXPECT_EQ(ws->close_code(), 1001) << ws->last_error();
-  }
+  // Every client reads (a client that does not read cannot be sent its close).
+  std::vector<std::thread> readers;
+  for (auto& ws : clients)
+    readers.emplace_back([&ws] {
+      while (ws->read(std::chrono::seconds(10))) {
+      }
+    });
+  for (auto& t : readers) t.join();
+  for (auto& ws : clients) EXPECT_EQ(ws->close_code(), 1001) << ws->last_error();
+  if (::testing::Test::HasFailure()) std::cerr << s.log().substr(s.log().size() > 3000 ? s.log().size() - 3000 : 0);
   EXPECT_EQ(s.terminate(), 0) << s.log();
   // The case under test: the deadline really came with steps still queued.
   EXPECT_NE(s.log().find("steps still in flight at the deadline"), std::string::npos) << s.log();

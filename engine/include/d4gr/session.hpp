@@ -33,6 +33,9 @@ enum class PolicyKind {
   htn,         // never asks (Wang et al. baseline)
   always_ask,  // asks every step (in simulation: about the true step, the paper's oracle)
   greedy,      // asks about the most expected step whenever a wrong step is suspected
+  // Controls of the evaluation (issue 9), not meant for people:
+  random_ask,       // asks about the most expected step with probability `ask_rate` (no planning)
+  ask_when_needed,  // the oracle upper bound: asks about the true step exactly when the step needs help
 };
 std::string_view to_string(PolicyKind p);
 std::optional<PolicyKind> policy_from_string(std::string_view s);
@@ -45,6 +48,7 @@ struct SessionConfig {
   RewardTable reward;
   std::optional<double> sensor_reliability;  // default: the domain's
   int max_reasks = 1;                        // re-ask after an unclear answer, then give up
+  double ask_rate = 0.5;                     // random_ask: share of steps with a question
 };
 
 struct StepOutcome {
@@ -62,11 +66,23 @@ struct AnswerOutcome {
   bool step_completed = false;
 };
 
-// Ground truth a simulator may pass in (never available to the planner).
+// Ground truth a simulator may pass in (never available to the planner). The
+// same for every policy: it depends on the scenario and the sensor noise only.
 struct Oracle {
   StepId true_step = 0;
-  bool expected = true;     // the true step was in the belief's pending sets
+  bool mistake = false;     // the scenario labels the step a mistake (outside the person's plan)
   bool sensed_all = true;   // every effect of the true step was reported by its sensor
+  // The step needs help: without a question the recogniser goes astray.
+  bool needs_help() const { return mistake || !sensed_all; }
+};
+
+// A goal the belief holds finished (most of its mass completed the goal's
+// last step): reported as done, never asked about or instructed toward.
+struct FinishedGoal {
+  int goal = 0;                 // index into Domain::goals
+  double probability = 0.0;     // mass of the explanations that completed it
+  std::int64_t step_index = 0;  // the session step at which it was first held finished
+  StepId finished_by = -1;      // the step that finished it (most likely), or -1
 };
 
 class Session {
@@ -87,13 +103,18 @@ class Session {
   std::int64_t step_index() const { return step_index_; }
   std::uint64_t seed() const { return seed_; }
 
-  // The most likely next steps toward the most likely goal (best first).
+  // Goals held finished, in the order they finished.
+  const std::vector<FinishedGoal>& finished_goals() const { return finished_; }
+  bool goal_finished(int goal) const;
+
+  // The most likely next steps toward the most likely unfinished goal (best first).
   std::vector<Instruction> next_instructions(std::size_t max_count = 3) const;
 
  private:
   Decision decide(const StepInference& inference, const std::optional<Oracle>& oracle);
   void close_open_question();
   void finish_with_answer(Answer a);
+  void note_finished_goals(StepId just_done);
 
   std::shared_ptr<const Domain> domain_;
   SessionConfig config_;
@@ -103,6 +124,8 @@ class Session {
   std::optional<Question> open_question_;
   int reasks_ = 0;
   std::int64_t step_index_ = 0;
+  bool surprised_before_ = false;  // the last step was unexpected and went unasked
+  std::vector<FinishedGoal> finished_;
 };
 
 }  // namespace d4gr
