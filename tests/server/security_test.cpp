@@ -9,6 +9,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <filesystem>
 #include <fstream>
 #include <regex>
@@ -279,6 +280,28 @@ TEST_F(SecurityTest, DomainNamesFollowTheLoadersRule) {
   ASSERT_EQ(doc.value("name", ""), "wang2017-kitchen");
   EXPECT_EQ(c.request("PUT", "/v1/domains/wang2017-kitchen", doc.dump(), admin).status, 200);
   EXPECT_TRUE(is_problem(c.request("PUT", "/v1/domains/-lead", doc.dump(), admin), 400, "invalid_parameter"));
+}
+
+TEST_F(SecurityTest, ConcurrentDomainPutsLeaveOneWholeFileThatMatchesTheRegistry) {
+  http_client c(srv->port());
+  const json base = c.get("/v1/domains/blocks", admin).json_body();
+  std::vector<std::thread> writers;
+  std::atomic<int> ok{0};
+  for (int i = 0; i < 8; ++i)
+    writers.emplace_back([&, i] {
+      json doc = base;
+      doc["title"] = "blocks, version " + std::to_string(i);
+      http_client w(srv->port());
+      if (w.request("PUT", "/v1/domains/blocks", doc.dump(), admin).status == 200) ++ok;
+    });
+  for (auto& t : writers) t.join();
+  EXPECT_EQ(ok.load(), 8);
+  // No temp file is left behind, and the file on disk is the version the server serves.
+  const fs::path dir = fs::path(srv->dir()) / "domains";
+  for (const auto& e : fs::directory_iterator(dir)) EXPECT_NE(e.path().extension(), ".tmp") << e.path();
+  const json on_disk = json::parse(read_file(dir / "blocks.json"), nullptr, false);
+  ASSERT_TRUE(on_disk.is_object());
+  EXPECT_EQ(on_disk.value("title", ""), c.get("/v1/domains/blocks", admin).json_body().value("title", "?"));
 }
 
 TEST_F(SecurityTest, AnEncodedSlashStaysInsideItsSegment) {
