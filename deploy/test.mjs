@@ -211,7 +211,8 @@ test('after a replica restarts, its sessions still route to it and are restored'
 // root comes back whichever layer answers.
 test('traversal paths are refused at nginx and never return a file', async () => {
   const raw = (target) => new Promise((resolve, reject) => {
-    const sock = net.connect(nginxPort, '127.0.0.1', () => sock.end(`GET ${target} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n`));
+    // write, not end: a half-closed client makes nginx abandon a proxied request.
+    const sock = net.connect(nginxPort, '127.0.0.1', () => sock.write(`GET ${target} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n`));
     let out = '';
     sock.on('data', (d) => { out += d; });
     sock.on('end', () => resolve(out));

@@ -178,6 +178,20 @@ test('the runtime stage installs every shared library d4gr-server needs', { skip
   const libs = [...ldd.matchAll(/=>\s+(\/\S+)/g)].map((m) => m[1]);
   assert.ok(libs.length >= 3, ldd);
   const installed = of(final, 'RUN').map((r) => r.getArgumentsContent()).join(' ');
+  // What apt installs for the listed packages: their Depends, transitively (libpq5 brings libssl3 ...).
+  const closure = new Set();
+  const stack = installed.split(/\s+/).filter((w) => /^[a-z0-9][a-z0-9.+-]+$/.test(w));
+  while (stack.length) {
+    const p = stack.pop();
+    if (closure.has(p)) continue;
+    const r = spawnSync('dpkg-query', ['-W', '-f=${Depends}', p], { encoding: 'utf8' });
+    if (r.status !== 0) continue;  // not a package ("apt-get", "update", ...)
+    closure.add(p);
+    for (const alt of r.stdout.split(',')) {
+      const name = alt.split('|')[0].trim().split(/[\s(:]/)[0];
+      if (name) stack.push(name);
+    }
+  }
   for (const lib of libs) {
     // Debian 12 merges /lib into /usr/lib; dpkg knows a file under one of the two names.
     const names = [lib, lib.startsWith('/usr/') ? lib.slice(4) : '/usr' + lib];
@@ -185,7 +199,7 @@ test('the runtime stage installs every shared library d4gr-server needs', { skip
     assert.ok(r, `dpkg knows ${lib}`);
     const pkg = r.stdout.split(':')[0].trim();
     if (base.has(pkg)) continue;
-    assert.match(installed, new RegExp(`\\b${pkg.replace(/[.+]/g, '\\$&')}\\b`), `the runtime installs ${pkg} (for ${lib})`);
+    assert.ok(closure.has(pkg), `the runtime installs ${pkg} (for ${lib}), directly or as a dependency of a listed package`);
   }
 });
 
