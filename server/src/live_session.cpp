@@ -468,6 +468,7 @@ void live_session::attach(std::shared_ptr<watcher> w, std::optional<std::int64_t
       return;
     }
     self->watchers_.push_back(w);
+    w->caught_up();
   });
 }
 

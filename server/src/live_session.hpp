@@ -47,6 +47,9 @@ class watcher {
   virtual ~watcher() = default;
   // Thread-safe. Queues one frame (JSON text) carrying `seq`.
   virtual void deliver(std::shared_ptr<const std::string> frame, std::int64_t seq) = 0;
+  // Thread-safe. Called once after attach() delivered the resume gap: every
+  // frame up to the session's last seq has been handed to deliver() before it.
+  virtual void caught_up() {}
   // Thread-safe. Sends what is queued, then closes with `code` and `reason`;
   // `urgent` (shutdown) drops the queued frames so the close goes out now.
   virtual void finish(std::uint16_t code, std::string reason, bool urgent = false) = 0;

@@ -202,6 +202,10 @@ void websocket_session::handle_text(const std::string& text) {
   }
   const json id = env->id;
   if (env->type == "ping") {
+    if (!caught_up_) {
+      if (deferred_pongs_.size() < 16) deferred_pongs_.push_back(id);  // a ping flood while resuming is not queued
+      return;
+    }
     json pong{{"type", "pong"}, {"seq", last_seq_}};
     if (!id.is_null()) pong["id"] = id;
     return send_now(std::make_shared<const std::string>(pong.dump()));
@@ -234,6 +238,19 @@ void websocket_session::deliver(std::shared_ptr<const std::string> frame, std::i
   net::post(ws_.get_executor(), [self = shared_from_this(), frame = std::move(frame), seq]() mutable {
     if (seq > self->last_seq_) self->last_seq_ = seq;
     self->send_now(std::move(frame));
+  });
+}
+
+void websocket_session::caught_up() {
+  net::post(ws_.get_executor(), [self = shared_from_this()]() {
+    self->caught_up_ = true;
+    auto pongs = std::move(self->deferred_pongs_);
+    self->deferred_pongs_.clear();
+    for (const auto& id : pongs) {
+      json pong{{"type", "pong"}, {"seq", self->last_seq_}};
+      if (!id.is_null()) pong["id"] = id;
+      self->send_now(std::make_shared<const std::string>(pong.dump()));
+    }
   });
 }
 

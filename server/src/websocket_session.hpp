@@ -23,6 +23,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "beast.hpp"
 #include "live_session.hpp"
@@ -41,6 +42,7 @@ class websocket_session : public watcher, public std::enable_shared_from_this<we
   // watcher
   void deliver(std::shared_ptr<const std::string> frame, std::int64_t seq) override;
   void finish(std::uint16_t code, std::string reason, bool urgent) override;
+  void caught_up() override;
 
  private:
   void on_accept(error_code ec);
@@ -76,6 +78,10 @@ class websocket_session : public watcher, public std::enable_shared_from_this<we
   net::steady_timer auth_timer_;
   std::optional<std::int64_t> backlog_from_;  // resuming: the seq the next page starts after
   bool fetching_ = false;
+  // A pong means "everything before it was sent" (clients use a ping to learn
+  // they are caught up), so pings wait while the resume backlog is streaming.
+  bool caught_up_ = false;
+  std::vector<nlohmann::json> deferred_pongs_;
   std::chrono::steady_clock::time_point last_activity_;
   bool ping_outstanding_ = false;
   bool attached_ = false;

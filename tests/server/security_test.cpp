@@ -391,13 +391,20 @@ TEST_F(SecurityTest, ResumeFromZeroStreamsAMuchLongerBacklogThanTheQueue) {
   }
   ws_client ws(s.port(), "/v1/sessions/" + id + "/ws?after=0", tok);
   ASSERT_TRUE(ws.connected());
+  // A client learns it is caught up from the pong to a ping: it must come after the backlog.
+  ws.send(json{{"type", "ping"}, {"id", "sync"}});
   std::int64_t expect = 1;
   while (expect <= last) {
     auto f = ws.read(std::chrono::milliseconds(10000));
     ASSERT_TRUE(f) << "closed at seq " << expect << " code " << ws.close_code() << " " << ws.close_reason();
+    ASSERT_NE(f->value("type", ""), "pong") << "the pong came before seq " << expect << " of " << last;
     ASSERT_EQ(f->value("seq", std::int64_t{-1}), expect) << f->dump();
     ++expect;
   }
+  auto pong = ws.read();
+  ASSERT_TRUE(pong);
+  EXPECT_EQ(pong->value("type", ""), "pong");
+  EXPECT_EQ(pong->value("seq", std::int64_t{-1}), last);
   // Live after the backlog: a new event arrives next.
   ASSERT_EQ(c.post("/v1/sessions/" + id + "/events", json{{"readings", {{"faucet_1.state", "on"}}}}, tok).status, 200);
   auto f = ws.read();
