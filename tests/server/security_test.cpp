@@ -12,7 +12,8 @@
 #include <atomic>
 #include <filesystem>
 #include <fstream>
-#include <regex>
+#include <cctype>
+#include <sstream>
 #include <set>
 #include <thread>
 
@@ -42,21 +43,58 @@ std::string get_raw(unsigned short port, const std::string& target, const std::s
 // A strict reading of the Prometheus text format (0.0.4): every line is a
 // comment (# HELP / # TYPE with a valid name), blank, or a sample
 // `name{label="value",...} number`, label values escaped. Returns the sample
-// series (name + labels) and fails the test on the first bad line.
+// series (name + labels) and fails the test on the first bad line. (No
+// std::regex: GCC 12 warns inside it under the sanitizer builds.)
+bool metric_name_char(char c, bool first) {
+  return std::isalpha(static_cast<unsigned char>(c)) || c == '_' || c == ':' ||
+         (!first && std::isdigit(static_cast<unsigned char>(c)));
+}
+bool valid_sample_line(const std::string& line) {
+  std::size_t i = 0;
+  auto name = [&](bool metric) {
+    const std::size_t start = i;
+    while (i < line.size() && metric_name_char(line[i], i == start) && (metric || line[i] != ':')) ++i;
+    return i > start;
+  };
+  if (!name(true)) return false;
+  if (i < line.size() && line[i] == '{') {
+    ++i;
+    for (;;) {
+      if (!name(false) || i + 1 >= line.size() || line[i] != '=' || line[i + 1] != '"') return false;
+      i += 2;
+      while (i < line.size() && line[i] != '"') {
+        if (line[i] == '\\') {
+          if (i + 1 >= line.size() || (line[i + 1] != '\\' && line[i + 1] != '"' && line[i + 1] != 'n')) return false;
+          ++i;
+        }
+        ++i;
+      }
+      if (i >= line.size()) return false;
+      ++i;  // closing quote
+      if (i < line.size() && line[i] == ',') { ++i; continue; }
+      if (i < line.size() && line[i] == '}') { ++i; break; }
+      return false;
+    }
+  }
+  if (i >= line.size() || line[i] != ' ') return false;
+  const std::string value = line.substr(i + 1);
+  if (value.empty()) return false;
+  return value.find_first_not_of("0123456789.eE+-InfNa") == std::string::npos;
+}
+
 std::set<std::string> prometheus_series(const std::string& text) {
-  static const std::regex comment(R"(^# (HELP|TYPE) [a-zA-Z_:][a-zA-Z0-9_:]* .*$)");
-  static const std::regex sample(
-      R"(^([a-zA-Z_:][a-zA-Z0-9_:]*)(\{([a-zA-Z_][a-zA-Z0-9_]*="([^"\\\n]|\\[\\"n])*")(,[a-zA-Z_][a-zA-Z0-9_]*="([^"\\\n]|\\[\\"n])*")*\})? (-?[0-9.eE+-]+|\+Inf|-Inf|NaN)$)");
   std::set<std::string> series;
   std::istringstream in(text);
   std::string line;
   while (std::getline(in, line)) {
     if (line.empty()) continue;
     if (line[0] == '#') {
-      EXPECT_TRUE(std::regex_match(line, comment)) << "bad comment line: " << line;
+      const bool ok = (line.rfind("# HELP ", 0) == 0 || line.rfind("# TYPE ", 0) == 0) && line.size() > 7 &&
+                      metric_name_char(line[7], true);
+      EXPECT_TRUE(ok) << "bad comment line: " << line;
       continue;
     }
-    EXPECT_TRUE(std::regex_match(line, sample)) << "bad sample line: " << line;
+    EXPECT_TRUE(valid_sample_line(line)) << "bad sample line: " << line;
     series.insert(line.substr(0, line.rfind(' ')));
   }
   EXPECT_FALSE(text.empty());
