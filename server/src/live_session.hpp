@@ -112,6 +112,10 @@ class live_session : public std::enable_shared_from_this<live_session> {
   void detach(const watcher* w);
   // Shutdown: close every watcher with `code`.
   void close_watchers(std::uint16_t code, std::string reason);
+  // After the I/O threads stopped (nothing runs on the strand any more): drop
+  // the watchers, which hold this session in turn, so a shutdown cut at its
+  // deadline leaves no reference cycle behind.
+  void forget_watchers_after_stop() { watchers_.clear(); }
 
  private:
   enum class input_kind { sensor, speech, end };

@@ -207,6 +207,7 @@ int run_server(const Config& config, logger& log) {
     ioc.run();
     for (auto& t : io_threads) t.join();
     workers.join();
+    for (auto& live : sessions.all()) live->forget_watchers_after_stop();
   }
   // Everything accepted is committed; fold the WAL into the main file.
   store.stop();
