@@ -116,6 +116,7 @@ bool server_process::start(const std::vector<std::string>& extra, bool wait_read
   ++starts_;
   pid_ = fork();
   if (pid_ == 0) {
+    for (const auto& [k, v] : env_) setenv(k.c_str(), v.c_str(), 1);
     if (fd_limit_ > 0) {
       rlimit rl{static_cast<rlim_t>(fd_limit_), static_cast<rlim_t>(fd_limit_)};
       setrlimit(RLIMIT_NOFILE, &rl);

@@ -57,11 +57,14 @@ class server_process {
   void set_descriptor_limit(int n) { fd_limit_ = n; }
   // Applied to the next start(): the database path (default dir()/d4gr.db).
   void set_db(std::string path) { db_override_ = std::move(path); }
+  // Applied to the next start(): an environment variable of the server.
+  void set_env(std::string name, std::string value) { env_[std::move(name)] = std::move(value); }
 
  private:
   std::string dir_;
   std::string db_override_;
   int fd_limit_ = 0;
+  std::map<std::string, std::string> env_;
   pid_t pid_ = -1;
   unsigned short port_ = 0;
   int starts_ = 0;
