@@ -72,8 +72,9 @@ std::string metrics::render(const storage::WriterStats& store, const storage::St
   engine_sensor_.render(out, "d4gr_engine_duration_seconds", "input=\"sensor\"");
   engine_speech_.render(out, "d4gr_engine_duration_seconds", "input=\"speech\"");
   auto gauge = [&](const char* name, const char* help, const char* type, auto value) {
-    out += std::string("# HELP ") + name + " " + help + "\n# TYPE " + name + " " + type + "\n" + name + " " +
-           std::to_string(value) + "\n";
+    // Appends, not a chain of operator+: GCC 12 reports a false -Warray-bounds on the chain at -O2.
+    out.append("# HELP ").append(name).append(" ").append(help).append("\n# TYPE ").append(name).append(" ");
+    out.append(type).append("\n").append(name).append(" ").append(std::to_string(value)).append("\n");
   };
   gauge("d4gr_sessions_open", "Open sessions held by this server.", "gauge", sessions_open.load());
   gauge("d4gr_websocket_connections", "Open WebSocket connections.", "gauge", websocket_connections.load());
