@@ -46,6 +46,16 @@ class Backend {
                                      const std::string& document, std::int64_t created_at_ms) = 0;
   virtual std::optional<std::string> get_domain_document(const std::string& sha256) = 0;
 
+  // Replicas and ownership: arguments already checked (non-empty ids, lease > 0 ms).
+  virtual Status register_replica(const ReplicaRecord& replica, std::int64_t lease_ms) = 0;
+  virtual Status renew_replica(const std::string& id, const std::string& instance,
+                               std::int64_t lease_ms) = 0;
+  virtual Status retire_replica(const std::string& id, const std::string& instance) = 0;
+  virtual std::vector<ReplicaRecord> replicas() = 0;
+  virtual std::optional<SessionOwner> session_owner(const std::string& id) = 0;
+  virtual Status claim_session(const std::string& id, const std::string& replica_id) = 0;
+  virtual std::vector<std::string> owned_sessions(const std::string& replica_id) = 0;
+
   virtual Status backup_to(const std::string& path) = 0;
   virtual Status checkpoint() = 0;
   virtual StoreInfo info() = 0;
@@ -59,6 +69,6 @@ std::unique_ptr<Backend> open_postgres(const std::string& url, const StoreOption
 // Shared by both backends: the first of the session columns, in this order.
 inline constexpr const char* session_columns =
     "id, user_id, domain, policy, seed, sensor_reliability, status, created_at_ms, ended_at_ms, "
-    "last_seq, config, domain_sha256";
+    "last_seq, config, domain_sha256, owner_id";
 
 }  // namespace d4gr::storage::detail

@@ -39,6 +39,7 @@ const char* to_string(errc e) noexcept {
     case errc::io_error: return "io_error";
     case errc::unavailable: return "unavailable";
     case errc::not_supported: return "not_supported";
+    case errc::not_owner: return "not_owner";
   }
   return "unknown";
 }

@@ -101,9 +101,26 @@ CREATE TABLE write_probe (
 );
 )sql";
 
-constexpr std::array<Migration, 2> all_pg_migrations{{
+// Version 3: replicas with leases, sessions.owner_id (see schema.cpp).
+constexpr std::string_view pg_migration_3 = R"sql(
+CREATE TABLE replicas (
+  id              TEXT COLLATE "C" PRIMARY KEY CHECK (length(id) > 0),
+  address         TEXT   NOT NULL,
+  instance        TEXT   NOT NULL CHECK (length(instance) > 0),
+  started_at_ms   BIGINT NOT NULL,
+  heartbeat_at_ms BIGINT NOT NULL,
+  lease_until_ms  BIGINT NOT NULL
+);
+
+ALTER TABLE sessions ADD COLUMN owner_id TEXT COLLATE "C" NULL;
+
+CREATE INDEX sessions_by_owner ON sessions (owner_id) WHERE status = 'open';
+)sql";
+
+constexpr std::array<Migration, 3> all_pg_migrations{{
     {1, "sessions, append-only events, hashed tokens", pg_migration_1},
     {2, "domain document versions, sessions.domain_sha256, write probe", pg_migration_2},
+    {3, "replicas with leases, sessions.owner_id", pg_migration_3},
 }};
 
 constexpr const char* bookkeeping_sql = R"sql(
@@ -140,7 +157,7 @@ int schema_version(PgConnection& db) {
 int migrate(PgConnection& db) { return migrate_to(db, latest_schema_version()); }
 
 int migrate_to(PgConnection& db, int target_version) {
-  static_assert(all_pg_migrations.size() == 2, "keep the PostgreSQL list in step with SQLite's");
+  static_assert(all_pg_migrations.size() == 3, "keep the PostgreSQL list in step with SQLite's");
   const int before = schema_version(db);
   if (before > latest_schema_version()) refuse_newer(before);
   if (before >= target_version) return 0;

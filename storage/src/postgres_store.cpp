@@ -32,7 +32,23 @@ SessionRecord read_session(const PgResult& r, int row) {
   s.last_seq = r.int64(row, 9);
   s.config = r.text(row, 10);
   s.domain_sha256 = r.optional_text(row, 11);
+  s.owner_id = r.optional_text(row, 12);
   return s;
+}
+
+// The database's clock in milliseconds since the Unix epoch: leases are compared on it.
+#define D4GR_PG_NOW_MS "(extract(epoch from clock_timestamp()) * 1000)::bigint"
+
+ReplicaRecord read_replica(const PgResult& r, int row) {
+  ReplicaRecord x;
+  x.id = r.text(row, 0);
+  x.address = r.text(row, 1);
+  x.instance = r.text(row, 2);
+  x.started_at_ms = r.int64(row, 3);
+  x.heartbeat_at_ms = r.int64(row, 4);
+  x.lease_until_ms = r.int64(row, 5);
+  x.live = r.boolean(row, 6);
+  return x;
 }
 
 std::vector<SessionRecord> read_sessions(const PgResult& r) {
@@ -168,13 +184,18 @@ class PgWriteConnection final : public WriteConnection {
  private:
   Status apply(const AppendRequest& request) {
     const PgResult session = db_.query(
-        "SELECT status, last_seq FROM sessions WHERE id = $1 FOR UPDATE",
+        "SELECT status, last_seq, owner_id FROM sessions WHERE id = $1 FOR UPDATE",
         PgParams{}.text(request.session_id));
     if (session.rows() == 0) {
       return {errc::not_found, "unknown session '" + request.session_id + "'"};
     }
     if (session.text(0, 0) != "open") {
       return {errc::session_ended, "session '" + request.session_id + "' is ended"};
+    }
+    // The fence, under the row lock a takeover's UPDATE also needs.
+    if (request.owner_id && session.optional_text(0, 2) != request.owner_id) {
+      return {errc::not_owner, "session '" + request.session_id + "' is not owned by replica '" +
+                                   *request.owner_id + "'"};
     }
     const std::int64_t last_seq = session.int64(0, 1);
     if (!request.events.empty() && request.events.front().seq != last_seq + 1) {
@@ -295,8 +316,8 @@ class PostgresBackend final : public Backend {
       try {
         conn_->db().query(
             "INSERT INTO sessions (id, user_id, domain, policy, seed, sensor_reliability, status, "
-            "created_at_ms, ended_at_ms, last_seq, config, domain_sha256) "
-            "VALUES ($1, $2, $3, $4, $5, $6, 'open', $7, NULL, 0, $8, $9)",
+            "created_at_ms, ended_at_ms, last_seq, config, domain_sha256, owner_id) "
+            "VALUES ($1, $2, $3, $4, $5, $6, 'open', $7, NULL, 0, $8, $9, $10)",
             PgParams{}
                 .text(session.id)
                 .text(session.user_id)
@@ -306,7 +327,8 @@ class PostgresBackend final : public Backend {
                 .optional_real(session.sensor_reliability)
                 .int64(session.created_at_ms)
                 .text(session.config)
-                .optional_text(session.domain_sha256));
+                .optional_text(session.domain_sha256)
+                .optional_text(session.owner_id));
         return {};
       } catch (const StorageError& error) {
         if (error.code() == errc::already_exists) {
@@ -510,6 +532,115 @@ class PostgresBackend final : public Backend {
           db.query("SELECT document FROM domain_documents WHERE sha256 = $1", PgParams{}.text(sha256));
       if (r.rows() == 0) return std::nullopt;
       return r.text(0, 0);
+    });
+  }
+
+  // ---- replicas and ownership ----
+
+  Status register_replica(const ReplicaRecord& replica, std::int64_t lease_ms) override {
+    return writer_.write([&]() -> Status {
+      conn_->ensure();
+      conn_->db().query(
+          "INSERT INTO replicas (id, address, instance, started_at_ms, heartbeat_at_ms, lease_until_ms) "
+          "VALUES ($1, $2, $3, $4, " D4GR_PG_NOW_MS ", " D4GR_PG_NOW_MS " + $5) "
+          "ON CONFLICT (id) DO UPDATE SET address = excluded.address, instance = excluded.instance, "
+          "started_at_ms = excluded.started_at_ms, heartbeat_at_ms = excluded.heartbeat_at_ms, "
+          "lease_until_ms = excluded.lease_until_ms",
+          PgParams{}
+              .text(replica.id)
+              .text(replica.address)
+              .text(replica.instance)
+              .int64(replica.started_at_ms)
+              .int64(lease_ms));
+      return {};
+    });
+  }
+
+  Status renew_replica(const std::string& id, const std::string& instance, std::int64_t lease_ms) override {
+    return writer_.write([&]() -> Status {
+      conn_->ensure();
+      PgConnection& db = conn_->db();
+      const PgResult updated = db.query(
+          "UPDATE replicas SET heartbeat_at_ms = " D4GR_PG_NOW_MS ", lease_until_ms = " D4GR_PG_NOW_MS
+          " + $3 WHERE id = $1 AND instance = $2",
+          PgParams{}.text(id).text(instance).int64(lease_ms));
+      if (updated.affected() == 1) return {};
+      if (db.query("SELECT 1 FROM replicas WHERE id = $1", PgParams{}.text(id)).rows() > 0)
+        return {errc::not_owner, "replica '" + id + "' was registered by another process"};
+      return {errc::not_found, "replica '" + id + "' is not registered"};
+    });
+  }
+
+  Status retire_replica(const std::string& id, const std::string& instance) override {
+    return writer_.write([&]() -> Status {
+      conn_->ensure();
+      PgConnection& db = conn_->db();
+      PgTransaction tx(db);
+      if (db.query("SELECT 1 FROM replicas WHERE id = $1 AND instance = $2 FOR UPDATE",
+                   PgParams{}.text(id).text(instance))
+              .rows() == 0)
+        return {errc::not_owner, "replica '" + id + "' is registered by another process"};
+      db.query("UPDATE sessions SET owner_id = NULL WHERE owner_id = $1 AND status = 'open'", PgParams{}.text(id));
+      db.query("UPDATE replicas SET lease_until_ms = " D4GR_PG_NOW_MS " WHERE id = $1", PgParams{}.text(id));
+      tx.commit();
+      return {};
+    });
+  }
+
+  std::vector<ReplicaRecord> replicas() override {
+    return readers_.run([&](PgConnection& db) {
+      const PgResult r = db.query(
+          "SELECT id, address, instance, started_at_ms, heartbeat_at_ms, lease_until_ms, "
+          "lease_until_ms > " D4GR_PG_NOW_MS " FROM replicas ORDER BY id");
+      std::vector<ReplicaRecord> out;
+      for (int i = 0; i < r.rows(); ++i) out.push_back(read_replica(r, i));
+      return out;
+    });
+  }
+
+  std::optional<SessionOwner> session_owner(const std::string& id) override {
+    return readers_.run([&](PgConnection& db) -> std::optional<SessionOwner> {
+      const PgResult r = db.query(
+          "SELECT s.status, s.owner_id, coalesce(r.address, ''), coalesce(r.lease_until_ms > " D4GR_PG_NOW_MS
+          ", false) FROM sessions s LEFT JOIN replicas r ON r.id = s.owner_id WHERE s.id = $1",
+          PgParams{}.text(id));
+      if (r.rows() == 0) return std::nullopt;
+      SessionOwner o;
+      o.status = parse_session_status(r.text(0, 0)).value_or(SessionStatus::open);
+      o.owner_id = r.optional_text(0, 1);
+      o.owner_address = r.text(0, 2);
+      o.owner_live = r.boolean(0, 3);
+      return o;
+    });
+  }
+
+  Status claim_session(const std::string& id, const std::string& replica_id) override {
+    return writer_.write([&]() -> Status {
+      conn_->ensure();
+      PgConnection& db = conn_->db();
+      // One statement under the row lock: of two replicas racing for an orphan exactly one
+      // wins, and an append of the old owner in flight commits before it or is fenced after.
+      const PgResult claimed = db.query(
+          "UPDATE sessions SET owner_id = $2 WHERE id = $1 AND status = 'open' AND "
+          "(owner_id IS NULL OR owner_id = $2 OR NOT EXISTS (SELECT 1 FROM replicas r "
+          "WHERE r.id = sessions.owner_id AND r.lease_until_ms > " D4GR_PG_NOW_MS "))",
+          PgParams{}.text(id).text(replica_id));
+      if (claimed.affected() == 1) return {};
+      const PgResult why = db.query("SELECT status, owner_id FROM sessions WHERE id = $1", PgParams{}.text(id));
+      if (why.rows() == 0) return {errc::not_found, "unknown session '" + id + "'"};
+      if (why.text(0, 0) != "open") return {errc::session_ended, "session '" + id + "' is ended"};
+      return {errc::not_owner, "session '" + id + "' is owned by live replica '" +
+                                   why.optional_text(0, 1).value_or("") + "'"};
+    });
+  }
+
+  std::vector<std::string> owned_sessions(const std::string& replica_id) override {
+    return readers_.run([&](PgConnection& db) {
+      const PgResult r = db.query(
+          "SELECT id FROM sessions WHERE owner_id = $1 AND status = 'open' ORDER BY id", PgParams{}.text(replica_id));
+      std::vector<std::string> out;
+      for (int i = 0; i < r.rows(); ++i) out.push_back(r.text(i, 0));
+      return out;
     });
   }
 

@@ -100,9 +100,31 @@ CREATE TABLE write_probe (
 ) STRICT;
 )sql";
 
-constexpr std::array<Migration, 2> all_migrations{{
+// Version 3: replicas sharing a database, and the owner of each open session.
+//
+// A replica's lease is renewed by heartbeat (lease_until_ms, the database's clock);
+// sessions.owner_id names the one replica that may append to the session (NULL: nobody,
+// any replica may claim it). No foreign key: a replica's row may be replaced by its next
+// start, and the owner of a session outlives its lease until someone takes over.
+constexpr std::string_view migration_3 = R"sql(
+CREATE TABLE replicas (
+  id              TEXT    PRIMARY KEY NOT NULL CHECK (length(id) > 0),
+  address         TEXT    NOT NULL,
+  instance        TEXT    NOT NULL CHECK (length(instance) > 0),
+  started_at_ms   INTEGER NOT NULL,
+  heartbeat_at_ms INTEGER NOT NULL,
+  lease_until_ms  INTEGER NOT NULL
+) STRICT;
+
+ALTER TABLE sessions ADD COLUMN owner_id TEXT NULL;
+
+CREATE INDEX sessions_by_owner ON sessions (owner_id) WHERE status = 'open';
+)sql";
+
+constexpr std::array<Migration, 3> all_migrations{{
     {1, "sessions, append-only events, hashed tokens", migration_1},
     {2, "domain document versions, sessions.domain_sha256, write probe", migration_2},
+    {3, "replicas with leases, sessions.owner_id", migration_3},
 }};
 
 // The bookkeeping table is created outside the numbered list so that it exists before

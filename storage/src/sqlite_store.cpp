@@ -39,7 +39,23 @@ SessionRecord read_session(const Statement& row) {
   s.last_seq = row.column_int64(9);
   s.config = row.column_text(10);
   if (!row.column_is_null(11)) s.domain_sha256 = row.column_text(11);
+  if (!row.column_is_null(12)) s.owner_id = row.column_text(12);
   return s;
+}
+
+// The database's clock in milliseconds since the Unix epoch: leases are compared on it.
+constexpr const char* db_now_ms = "CAST((julianday('now') - 2440587.5) * 86400000.0 AS INTEGER)";
+
+ReplicaRecord read_replica(const Statement& row) {
+  ReplicaRecord r;
+  r.id = row.column_text(0);
+  r.address = row.column_text(1);
+  r.instance = row.column_text(2);
+  r.started_at_ms = row.column_int64(3);
+  r.heartbeat_at_ms = row.column_int64(4);
+  r.lease_until_ms = row.column_int64(5);
+  r.live = row.column_int64(6) != 0;
+  return r;
 }
 
 EventRecord read_event(const Statement& row) {
@@ -148,13 +164,18 @@ class SqliteWriteConnection final : public WriteConnection {
   Status apply(const AppendRequest& request) {
     std::int64_t last_seq = 0;
     {
-      auto session = db_.cached("SELECT status, last_seq FROM sessions WHERE id = ?1");
+      auto session = db_.cached("SELECT status, last_seq, owner_id FROM sessions WHERE id = ?1");
       session->bind_text(1, request.session_id);
       if (!session->step()) {
         return {errc::not_found, "unknown session '" + request.session_id + "'"};
       }
       if (session->column_text(0) != "open") {
         return {errc::session_ended, "session '" + request.session_id + "' is ended"};
+      }
+      if (request.owner_id &&
+          (session->column_is_null(2) || session->column_text(2) != *request.owner_id)) {
+        return {errc::not_owner, "session '" + request.session_id + "' is not owned by replica '" +
+                                     *request.owner_id + "'"};
       }
       last_seq = session->column_int64(1);
     }
@@ -317,6 +338,13 @@ class SqliteBackend final : public Backend {
   Status put_domain_document(const std::string& name, const std::string& sha256,
                              const std::string& document, std::int64_t created_at_ms) override;
   std::optional<std::string> get_domain_document(const std::string& sha256) override;
+  Status register_replica(const ReplicaRecord& replica, std::int64_t lease_ms) override;
+  Status renew_replica(const std::string& id, const std::string& instance, std::int64_t lease_ms) override;
+  Status retire_replica(const std::string& id, const std::string& instance) override;
+  std::vector<ReplicaRecord> replicas() override;
+  std::optional<SessionOwner> session_owner(const std::string& id) override;
+  Status claim_session(const std::string& id, const std::string& replica_id) override;
+  std::vector<std::string> owned_sessions(const std::string& replica_id) override;
   Status backup_to(const std::string& path) override;
   Status checkpoint() override;
   StoreInfo info() override;
@@ -406,8 +434,8 @@ Status SqliteBackend::create_session(const SessionRecord& session) {
     try {
       auto insert = db.cached(
           "INSERT INTO sessions (id, user_id, domain, policy, seed, sensor_reliability, status, "
-          "created_at_ms, ended_at_ms, last_seq, config, domain_sha256) "
-          "VALUES (?1, ?2, ?3, ?4, ?5, ?6, 'open', ?7, NULL, 0, ?8, ?9)");
+          "created_at_ms, ended_at_ms, last_seq, config, domain_sha256, owner_id) "
+          "VALUES (?1, ?2, ?3, ?4, ?5, ?6, 'open', ?7, NULL, 0, ?8, ?9, ?10)");
       insert->bind_text(1, session.id)
           .bind_text(2, session.user_id)
           .bind_text(3, session.domain)
@@ -420,6 +448,11 @@ Status SqliteBackend::create_session(const SessionRecord& session) {
         insert->bind_text(9, *session.domain_sha256);
       } else {
         insert->bind_null(9);
+      }
+      if (session.owner_id) {
+        insert->bind_text(10, *session.owner_id);
+      } else {
+        insert->bind_null(10);
       }
       insert->run();
       return {};
@@ -634,6 +667,120 @@ Status SqliteBackend::revoke_token(const std::string& id, std::int64_t revoked_a
 }
 
 // ---- domain documents ---------------------------------------------------------------
+
+// ---- replicas and ownership ----
+
+Status SqliteBackend::register_replica(const ReplicaRecord& replica, std::int64_t lease_ms) {
+  return writer_.write([&]() -> Status {
+    Database& db = conn_->db();
+    auto upsert = db.cached(std::string(
+        "INSERT INTO replicas (id, address, instance, started_at_ms, heartbeat_at_ms, lease_until_ms) "
+        "VALUES (?1, ?2, ?3, ?4, ") + db_now_ms + ", " + db_now_ms + " + ?5) "
+        "ON CONFLICT (id) DO UPDATE SET address = excluded.address, instance = excluded.instance, "
+        "started_at_ms = excluded.started_at_ms, heartbeat_at_ms = excluded.heartbeat_at_ms, "
+        "lease_until_ms = excluded.lease_until_ms");
+    upsert->bind_text(1, replica.id)
+        .bind_text(2, replica.address)
+        .bind_text(3, replica.instance)
+        .bind_int64(4, replica.started_at_ms)
+        .bind_int64(5, lease_ms);
+    upsert->run();
+    return {};
+  });
+}
+
+Status SqliteBackend::renew_replica(const std::string& id, const std::string& instance, std::int64_t lease_ms) {
+  return writer_.write([&]() -> Status {
+    Database& db = conn_->db();
+    {
+      auto update = db.cached(std::string("UPDATE replicas SET heartbeat_at_ms = ") + db_now_ms +
+                              ", lease_until_ms = " + db_now_ms + " + ?3 WHERE id = ?1 AND instance = ?2");
+      update->bind_text(1, id).bind_text(2, instance).bind_int64(3, lease_ms);
+      update->run();
+    }
+    if (db.changes() == 1) return {};
+    auto exists = db.cached("SELECT 1 FROM replicas WHERE id = ?1");
+    exists->bind_text(1, id);
+    if (exists->step()) return {errc::not_owner, "replica '" + id + "' was registered by another process"};
+    return {errc::not_found, "replica '" + id + "' is not registered"};
+  });
+}
+
+Status SqliteBackend::retire_replica(const std::string& id, const std::string& instance) {
+  return writer_.write([&]() -> Status {
+    Database& db = conn_->db();
+    Transaction tx(db, Transaction::Mode::immediate);
+    {
+      auto mine = db.cached("SELECT 1 FROM replicas WHERE id = ?1 AND instance = ?2");
+      mine->bind_text(1, id).bind_text(2, instance);
+      if (!mine->step()) return {errc::not_owner, "replica '" + id + "' is registered by another process"};
+    }
+    auto release = db.cached("UPDATE sessions SET owner_id = NULL WHERE owner_id = ?1 AND status = 'open'");
+    release->bind_text(1, id);
+    release->run();
+    auto end = db.cached(std::string("UPDATE replicas SET lease_until_ms = ") + db_now_ms + " WHERE id = ?1");
+    end->bind_text(1, id);
+    end->run();
+    tx.commit();
+    return {};
+  });
+}
+
+std::vector<ReplicaRecord> SqliteBackend::replicas() {
+  auto lease = readers_.acquire();
+  auto select = lease.db().cached(std::string(
+      "SELECT id, address, instance, started_at_ms, heartbeat_at_ms, lease_until_ms, lease_until_ms > ") +
+      db_now_ms + " FROM replicas ORDER BY id");
+  std::vector<ReplicaRecord> out;
+  while (select->step()) out.push_back(read_replica(*select));
+  return out;
+}
+
+std::optional<SessionOwner> SqliteBackend::session_owner(const std::string& id) {
+  auto lease = readers_.acquire();
+  auto select = lease.db().cached(std::string(
+      "SELECT s.status, s.owner_id, coalesce(r.address, ''), coalesce(r.lease_until_ms > ") + db_now_ms +
+      ", 0) FROM sessions s LEFT JOIN replicas r ON r.id = s.owner_id WHERE s.id = ?1");
+  select->bind_text(1, id);
+  if (!select->step()) return std::nullopt;
+  SessionOwner o;
+  o.status = parse_session_status(select->column_text(0)).value_or(SessionStatus::open);
+  if (!select->column_is_null(1)) o.owner_id = select->column_text(1);
+  o.owner_address = select->column_text(2);
+  o.owner_live = select->column_int64(3) != 0;
+  return o;
+}
+
+Status SqliteBackend::claim_session(const std::string& id, const std::string& replica_id) {
+  return writer_.write([&]() -> Status {
+    Database& db = conn_->db();
+    {
+      // One statement: of two replicas racing for an orphan, exactly one changes the row.
+      auto claim = db.cached(std::string(
+          "UPDATE sessions SET owner_id = ?2 WHERE id = ?1 AND status = 'open' AND "
+          "(owner_id IS NULL OR owner_id = ?2 OR NOT EXISTS (SELECT 1 FROM replicas r "
+          "WHERE r.id = sessions.owner_id AND r.lease_until_ms > ") + db_now_ms + "))");
+      claim->bind_text(1, id).bind_text(2, replica_id);
+      claim->run();
+    }
+    if (db.changes() == 1) return {};
+    auto why = db.cached("SELECT status, owner_id FROM sessions WHERE id = ?1");
+    why->bind_text(1, id);
+    if (!why->step()) return {errc::not_found, "unknown session '" + id + "'"};
+    if (why->column_text(0) != "open") return {errc::session_ended, "session '" + id + "' is ended"};
+    return {errc::not_owner, "session '" + id + "' is owned by live replica '" +
+                                 (why->column_is_null(1) ? std::string() : why->column_text(1)) + "'"};
+  });
+}
+
+std::vector<std::string> SqliteBackend::owned_sessions(const std::string& replica_id) {
+  auto lease = readers_.acquire();
+  auto select = lease.db().cached("SELECT id FROM sessions WHERE owner_id = ?1 AND status = 'open' ORDER BY id");
+  select->bind_text(1, replica_id);
+  std::vector<std::string> out;
+  while (select->step()) out.push_back(select->column_text(0));
+  return out;
+}
 
 Status SqliteBackend::put_domain_document(const std::string& name, const std::string& sha256,
                                           const std::string& document, std::int64_t created_at_ms) {

@@ -156,6 +156,49 @@ std::optional<std::string> Store::get_domain_document(const std::string& sha256)
   return impl_->backend->get_domain_document(sha256);
 }
 
+// ---- replicas and ownership ----------------------------------------------------------
+
+Status Store::register_replica(const std::string& id, const std::string& address,
+                               const std::string& instance, std::chrono::milliseconds lease,
+                               std::int64_t started_at_ms) {
+  if (id.empty()) return {errc::invalid_argument, "replica id is empty"};
+  if (instance.empty()) return {errc::invalid_argument, "replica instance is empty"};
+  if (lease.count() <= 0) return {errc::invalid_argument, "a lease must be longer than 0 ms"};
+  ReplicaRecord r;
+  r.id = id;
+  r.address = address;
+  r.instance = instance;
+  r.started_at_ms = started_at_ms;
+  return impl_->backend->register_replica(r, lease.count());
+}
+
+Status Store::renew_replica(const std::string& id, const std::string& instance,
+                            std::chrono::milliseconds lease) {
+  if (id.empty() || instance.empty()) return {errc::invalid_argument, "replica id or instance is empty"};
+  if (lease.count() <= 0) return {errc::invalid_argument, "a lease must be longer than 0 ms"};
+  return impl_->backend->renew_replica(id, instance, lease.count());
+}
+
+Status Store::retire_replica(const std::string& id, const std::string& instance) {
+  if (id.empty() || instance.empty()) return {errc::invalid_argument, "replica id or instance is empty"};
+  return impl_->backend->retire_replica(id, instance);
+}
+
+std::vector<ReplicaRecord> Store::replicas() const { return impl_->backend->replicas(); }
+
+std::optional<SessionOwner> Store::session_owner(const std::string& id) const {
+  return impl_->backend->session_owner(id);
+}
+
+Status Store::claim_session(const std::string& id, const std::string& replica_id) {
+  if (id.empty() || replica_id.empty()) return {errc::invalid_argument, "session or replica id is empty"};
+  return impl_->backend->claim_session(id, replica_id);
+}
+
+std::vector<std::string> Store::owned_sessions(const std::string& replica_id) const {
+  return impl_->backend->owned_sessions(replica_id);
+}
+
 // ---- operations -------------------------------------------------------------------
 
 Status Store::backup_to(const std::string& path) const { return impl_->backend->backup_to(path); }

@@ -44,6 +44,8 @@ enum class errc {
                      // Retryable: HTTP 503 storage_unavailable with Retry-After.
                      // Reads keep working; writes resume by themselves (Store::health()).
   not_supported,     // this backend cannot do it (backup_to on PostgreSQL: use pg_dump)
+  not_owner,         // another live replica owns the session (redirect there, 307), or this
+                     // replica's registration was taken over by a newer process with its id
 };
 
 const std::error_category& storage_category() noexcept;

@@ -37,8 +37,36 @@ struct SessionRecord {
   // Store::put_domain_document before create_session (a foreign key: it must exist).
   // std::nullopt for sessions created before schema version 2, or without a document.
   std::optional<std::string> domain_sha256;
+  // The replica that owns the open session (schema version 3): the only one that may
+  // append to it. std::nullopt = nobody (older sessions, or released at a clean stop);
+  // any replica may claim it. See Store's "Replicas and ownership".
+  std::optional<std::string> owner_id;
 
   friend bool operator==(const SessionRecord&, const SessionRecord&) = default;
+};
+
+// One row of `replicas`: a d4gr-server process sharing the database. Its lease is
+// renewed by heartbeat; a replica whose lease has run out is gone, and any other may
+// take over its sessions. Lease times are the DATABASE's clock (milliseconds since the
+// Unix epoch), so replicas need not agree on the time.
+struct ReplicaRecord {
+  std::string id;
+  std::string address;   // base URL where the others reach it (http://host:port)
+  std::string instance;  // random per process start: two processes with one id are told apart
+  std::int64_t started_at_ms = 0;
+  std::int64_t heartbeat_at_ms = 0;
+  std::int64_t lease_until_ms = 0;
+  bool live = false;  // lease_until_ms is still in the future (database clock)
+
+  friend bool operator==(const ReplicaRecord&, const ReplicaRecord&) = default;
+};
+
+// Who owns a session now (Store::session_owner).
+struct SessionOwner {
+  SessionStatus status = SessionStatus::open;
+  std::optional<std::string> owner_id;  // nobody when std::nullopt
+  std::string owner_address;            // "" when nobody or the owner's row is gone
+  bool owner_live = false;              // the owner's lease has not run out
 };
 
 // One row of `events`: one input or output of a session, in order. The first event of

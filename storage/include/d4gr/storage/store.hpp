@@ -59,7 +59,20 @@
 // its SHA-256; a session records the one it started with (SessionRecord::domain_sha256),
 // so a restored session replays against exactly that text via get_domain_document().
 //
-// Time. Every timestamp comes from the caller (milliseconds since the Unix epoch).
+// Replicas and ownership (schema version 3). Several d4gr-server processes may share one
+// PostgreSQL database; each registers a `replicas` row whose lease it renews by heartbeat.
+// An open session has at most one owner (sessions.owner_id), the only replica that may
+// append to it: an AppendRequest with owner_id set is applied only while that replica
+// owns the session, checked under the session row's lock, so after a takeover the old
+// owner's appends fail with not_owner (and the log's (session_id, seq) key stays the last
+// guard). claim_session() makes the caller the owner when nobody owns the session, it
+// already does, or the owner's lease ran out — one conditional UPDATE, so of two replicas
+// racing for an orphan exactly one wins. Lease times are the database's clock, so
+// replicas need not agree on the time; a replica keeps its own, earlier deadline (the
+// server's replica service) and stops writing before its lease can run out. The SQLite
+// backend implements the same tables and rules for its single process.
+//
+// Time. Every other timestamp comes from the caller (milliseconds since the Unix epoch).
 //
 // Lifetime. stop() (also run by the destructor) drains the queue — everything accepted
 // is committed and called back — and joins the writer thread. On a graceful shutdown
@@ -172,6 +185,32 @@ class Store {
                              const std::string& document, std::int64_t created_at_ms);
   // The document text stored under `sha256`; std::nullopt when there is none.
   std::optional<std::string> get_domain_document(const std::string& sha256) const;
+
+  // ---- replicas and ownership (see above) ----
+  // Registers (or re-registers, after a restart) replica `id` with a lease of `lease`
+  // from now (database clock). `instance` is random per process: a later register() with
+  // the same id and another instance takes the id over, and the older process's renew()
+  // fails with not_owner. invalid_argument on an empty id / instance or lease <= 0.
+  Status register_replica(const std::string& id, const std::string& address,
+                          const std::string& instance, std::chrono::milliseconds lease,
+                          std::int64_t started_at_ms);
+  // Extends the lease to `lease` from now. not_owner when another instance holds the id,
+  // not_found when the row is gone (retired).
+  Status renew_replica(const std::string& id, const std::string& instance,
+                       std::chrono::milliseconds lease);
+  // A clean stop: the replica's open sessions become ownerless (any replica may claim
+  // them at once) and its lease ends now. Only this instance's row is touched.
+  Status retire_replica(const std::string& id, const std::string& instance);
+  // Every registered replica, by id, with `live` computed on the database's clock.
+  std::vector<ReplicaRecord> replicas() const;
+  // The owner of session `id` now; std::nullopt for an unknown session.
+  std::optional<SessionOwner> session_owner(const std::string& id) const;
+  // Makes `replica_id` the owner of open session `id` if nobody owns it, it already does,
+  // or the owner's lease has run out (a takeover). ok = the caller owns it now;
+  // not_owner = a live replica owns it; not_found; session_ended.
+  Status claim_session(const std::string& id, const std::string& replica_id);
+  // The open sessions `replica_id` owns, ascending by id.
+  std::vector<std::string> owned_sessions(const std::string& replica_id) const;
 
   // ---- operations ----
   // Writes a consistent copy of the live database to `path` with the SQLite online

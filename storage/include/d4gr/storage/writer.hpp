@@ -61,6 +61,10 @@ struct AppendRequest {
   // When set, the session is also ended (status 'ended', ended_at_ms) after the events,
   // atomically with them.
   std::optional<std::int64_t> end_at_ms;
+  // When set, the request is fenced: it is applied only while sessions.owner_id is this
+  // replica (checked under the session row's lock), else it fails with errc::not_owner.
+  // A replica that lost a session to a takeover can never append to it again.
+  std::optional<std::string> owner_id = std::nullopt;
 };
 
 // Called exactly once, on the writer thread, after the request's transaction committed
