@@ -644,7 +644,7 @@ components:
              invalid_domain, unknown_message_type, unauthorized, forbidden, not_found, session_not_found,
              domain_not_found, method_not_allowed, session_ended, too_many_sessions, body_too_large,
              headers_too_large, rate_limited, internal, storage_busy, shutting_down, not_ready,
-             malformed_request, storage_unavailable, too_many_connections, precondition_failed]
+             malformed_request, storage_unavailable, too_many_connections, precondition_failed, session_moved]
 
     Problem:
       type: object

@@ -15,6 +15,7 @@ add_library(d4gr_server_core STATIC
   src/rest_api.cpp
   src/server.cpp
   src/session_manager.cpp
+  src/replica.cpp
   src/shared_state.cpp
   src/websocket_session.cpp)
 target_include_directories(d4gr_server_core PUBLIC src)

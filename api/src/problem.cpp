@@ -15,7 +15,7 @@ struct Entry {
   int status;
 };
 
-constexpr std::array<Entry, 32> table{{
+constexpr std::array<Entry, 33> table{{
     {errc::malformed_json, "malformed_json", "The body is not valid JSON", 400},
     {errc::json_too_deep, "json_too_deep", "The JSON document is nested too deeply", 400},
     {errc::invalid_parameter, "invalid_parameter", "A query parameter is invalid", 400},
@@ -48,6 +48,7 @@ constexpr std::array<Entry, 32> table{{
     {errc::storage_unavailable, "storage_unavailable", "The store cannot write now; retry later", 503},
     {errc::too_many_connections, "too_many_connections", "The server holds as many connections as it may", 503},
     {errc::precondition_failed, "precondition_failed", "A precondition of the request failed", 412},
+    {errc::session_moved, "session_moved", "The session moved to another replica; retry", 503},
 }};
 
 const Entry& entry(errc e) noexcept {

@@ -1,5 +1,6 @@
 #include "config.hpp"
 
+#include <cctype>
 #include <charconv>
 #include <cstdlib>
 #include <functional>
@@ -68,6 +69,7 @@ std::vector<Flag> flags_of(Config& c) {
       str("log-level", c.log_level), boo("access-log", c.access_log), boo("access-log-probes", c.access_log_probes),
       str("cors-origin", c.cors_origin), num("shutdown-timeout", c.shutdown_timeout_s),
       num("token-cache-ms", c.token_cache_ms), num("store-queue", c.store_queue), num("store-batch", c.store_batch),
+      str("replica-id", c.replica_id), str("advertise-url", c.advertise_url), num("lease-ms", c.lease_ms),
       num("max-body-bytes", l.max_body_bytes), num("max-domain-bytes", l.max_domain_bytes),
       num("max-header-bytes", l.max_header_bytes), num("max-json-depth", l.max_json_depth),
       num("max-string-length", l.max_string_length), num("max-speech-length", l.max_speech_length),
@@ -86,6 +88,13 @@ std::string env_name(const char* flag) {
 }
 
 }  // namespace
+
+bool valid_replica_id(const std::string& id) {
+  if (id.empty() || id.size() > 64) return false;
+  for (char ch : id)
+    if (!(std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '.' || ch == '-')) return false;
+  return true;
+}
 
 Config default_config() {
   Config c;
@@ -133,6 +142,13 @@ std::optional<std::string> parse_config(const std::vector<std::string>& args, Co
   if (config.shutdown_timeout_s < 1) return std::string("--shutdown-timeout must be at least 1");
   if (config.limits.http_timeout_s < 1) return std::string("--http-timeout must be at least 1");
   if (config.limits.ws_idle_timeout_s < 1) return std::string("--ws-idle-timeout must be at least 1");
+  if (config.lease_ms < 400 || config.lease_ms > 600000) return std::string("--lease-ms must be in [400, 600000]");
+  if (!valid_replica_id(config.replica_id))
+    return std::string("--replica-id is 1 to 64 of [A-Za-z0-9_.-]: \"") + config.replica_id + "\"";
+  if (!config.advertise_url.empty() && config.advertise_url.rfind("http://", 0) != 0 &&
+      config.advertise_url.rfind("https://", 0) != 0)
+    return std::string("--advertise-url must start with http:// or https://");
+  while (!config.advertise_url.empty() && config.advertise_url.back() == '/') config.advertise_url.pop_back();
   return std::nullopt;
 }
 

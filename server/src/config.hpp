@@ -51,8 +51,17 @@ struct Config {
   int token_cache_ms = 5000;      // a revoked token stops working within this
   std::size_t store_queue = 8192;
   std::size_t store_batch = 512;
+  // Replicas on one database (docs/deploy.md). Each process needs its own id; a restart
+  // with the same id takes its sessions back at once. advertise_url is where the other
+  // replicas and the proxy reach this one ("" = http://BIND:PORT once listening).
+  std::string replica_id = "local";
+  std::string advertise_url;
+  int lease_ms = 4000;            // ownership lease; renewed every lease_ms / 4
   Limits limits;
 };
+
+// A replica id: 1 to 64 of [A-Za-z0-9_.-] (it names the replica in headers and logs).
+bool valid_replica_id(const std::string& id);
 
 // The defaults on this machine: threads = cores / 2, workers = cores.
 Config default_config();

@@ -123,6 +123,7 @@ std::optional<http_request> http_session::plain_request(std::string& error) cons
   http_request r;
   r.method = header_text(req.method_string(), 16);
   r.path = std::move(t.path);
+  r.target = std::string(req.target());
   r.segments = std::move(t.segments);
   r.query = std::move(t.query);
   r.authorization = std::string(req[http::field::authorization]);
@@ -153,12 +154,18 @@ void http_session::dispatch_request() {
     auto refuse_fn = [self](http_response r) {
       net::post(self->stream_.get_executor(), [self, r = std::move(r)]() mutable { self->write(std::move(r), true); });
     };
-    auto plan = state_->api.prepare_websocket(plain, refuse_fn);
-    if (!plan) return;
-    state_->api.record(plain, "/v1/sessions/{id}/ws", 101);
-    state_->active_requests--;
-    stream_.expires_never();
-    std::make_shared<websocket_session>(stream_.release_socket(), state_, std::move(*plan))->run(parser_->release());
+    // Authentication and the session lookup touch the store: off this thread. The
+    // connection reads nothing meanwhile; the upgrade resumes on its strand.
+    auto accept_fn = [self, plain](ws_plan plan) mutable {
+      net::post(self->stream_.get_executor(), [self, plain = std::move(plain), plan = std::move(plan)]() mutable {
+        self->state_->api.record(plain, "/v1/sessions/{id}/ws", 101);
+        self->state_->active_requests--;
+        self->stream_.expires_never();
+        std::make_shared<websocket_session>(self->stream_.release_socket(), self->state_, std::move(plan))
+            ->run(self->parser_->release());
+      });
+    };
+    state_->api.prepare_websocket(plain, refuse_fn, std::move(accept_fn));
     return;
   }
   plain.body = std::move(req.body());

@@ -223,6 +223,11 @@ void live_session::enqueue(input in) {
   net::dispatch(strand_, [self = shared_from_this(), in = std::move(in)]() mutable {
     auto refuse = [&](api::Problem p) { in.done(step_reply{std::move(p), {}, self->last_seq_}); };
     if (!self->ctx_.accepting.load()) return refuse({api::errc::shutting_down, "the server is shutting down"});
+    if (self->moved_) {
+      api::Problem p{api::errc::session_moved, "session " + self->record_.id + " moved to another replica; retry"};
+      p.retry_after = 1;
+      return refuse(std::move(p));
+    }
     if (self->ended_) return refuse({api::errc::session_ended, "session " + self->record_.id + " has ended"});
     if (in.kind != input_kind::end) {
       if (self->queue_.size() >= self->ctx_.limits.session_queue) {
@@ -304,6 +309,12 @@ void live_session::pump() {
   while (!busy_ && !queue_.empty()) {
     auto in = std::make_shared<input>(std::move(queue_.front()));
     queue_.pop_front();
+    if (moved_) {
+      api::Problem p{api::errc::session_moved, "session " + record_.id + " moved to another replica; retry"};
+      p.retry_after = 1;
+      finish_input(*in, {std::move(p), {}});
+      continue;
+    }
     if (ended_) {
       finish_input(*in, {api::Problem{api::errc::session_ended, "session " + record_.id + " has ended"}, {}});
       continue;
@@ -333,8 +344,22 @@ void live_session::on_engine_done(std::shared_ptr<input> in, std::shared_ptr<out
     rebuild_then_resume();
     return;
   }
+  if (ctx_.may_write && !ctx_.may_write()) {
+    // Our lease is not fresh: another replica may be about to take the session over.
+    api::Problem p{api::errc::storage_unavailable, "this replica cannot renew its ownership lease now; retry"};
+    p.retry_after = 1;
+    finish_input(*in, {std::move(p), {}});
+    if (in->kind == input_kind::end) {
+      busy_ = false;
+      pump();
+    } else {
+      rebuild_then_resume();
+    }
+    return;
+  }
   storage::AppendRequest req;
   req.session_id = record_.id;
+  if (!ctx_.replica_id.empty()) req.owner_id = ctx_.replica_id;
   const std::int64_t t = now_ms();
   const std::int64_t first = last_seq_ + 1;
   std::vector<std::shared_ptr<const std::string>> frames;
@@ -370,6 +395,16 @@ void live_session::on_engine_done(std::shared_ptr<input> in, std::shared_ptr<out
 
 void live_session::on_durable(std::shared_ptr<input> in, std::shared_ptr<outcome> out, std::int64_t first_seq,
                               std::vector<std::shared_ptr<const std::string>> frames, storage::Status status) {
+  if (status == storage::errc::not_owner) {
+    // Fenced: another replica took the session over. Nothing of this step is in the log.
+    api::Problem p{api::errc::session_moved, "session " + record_.id + " moved to another replica; retry"};
+    p.retry_after = 1;
+    finish_input(*in, {std::move(p), {}});
+    relinquish_now(status.message());
+    busy_ = false;
+    pump();  // every queued input is refused the same way
+    return;
+  }
   if (!status.ok()) {
     ctx_.log.error("append failed", {{"session_id", record_.id}, {"status", status.to_string()}});
     finish_input(*in, {problem_of(status, "the event log"), {}});
@@ -393,7 +428,7 @@ void live_session::on_durable(std::shared_ptr<input> in, std::shared_ptr<outcome
     body["status"] = "ended";
     for (auto& w : watchers_) w->finish(1000, "session ended");
     watchers_.clear();
-    ctx_.stats.sessions_open--;
+    if (!moved_) ctx_.stats.sessions_open--;
     if (ctx_.on_ended) ctx_.on_ended(record_.id);
   } else if (in->source == "http") {
     if (!view_.world) view_.world = std::make_shared<const json>(api::world_json(*engine_));  // not busy: ours
@@ -463,6 +498,10 @@ void live_session::attach(std::shared_ptr<watcher> w, std::optional<std::int64_t
         }
       }
     }
+    if (self->moved_) {
+      w->finish(1012, "session moved to another replica");
+      return;
+    }
     if (self->ended_) {
       w->finish(1000, "session ended");
       return;
@@ -476,6 +515,20 @@ void live_session::detach(const watcher* w) {
   net::dispatch(strand_, [self = shared_from_this(), w]() {
     std::erase_if(self->watchers_, [w](const std::shared_ptr<watcher>& x) { return x.get() == w; });
   });
+}
+
+void live_session::relinquish(std::string reason) {
+  net::dispatch(strand_, [self = shared_from_this(), reason = std::move(reason)]() { self->relinquish_now(reason); });
+}
+
+void live_session::relinquish_now(const std::string& reason) {
+  if (moved_) return;
+  moved_ = true;
+  ctx_.log.warn("session taken over by another replica; dropped here", {{"session_id", record_.id}, {"reason", reason}});
+  for (auto& w : watchers_) w->finish(1012, "session moved to another replica");
+  watchers_.clear();
+  if (!ended_) ctx_.stats.sessions_open--;
+  if (ctx_.on_lost) ctx_.on_lost(record_.id);
 }
 
 void live_session::close_watchers(std::uint16_t code, std::string reason) {

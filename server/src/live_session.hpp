@@ -65,6 +65,12 @@ struct session_context {
   std::atomic<bool> accepting{true};       // false once shutdown began
   std::atomic<std::int64_t> in_flight{0};  // inputs accepted and not yet answered
   std::function<void(const std::string& id)> on_ended;  // the manager forgets the session
+  // Ownership (replica.hpp). Every append is fenced with replica_id ("" = unfenced); while
+  // may_write() is false (the lease is not fresh) inputs are refused with 503. on_lost runs
+  // on the session's strand when the store says another replica took the session over.
+  std::string replica_id;
+  std::function<bool()> may_write;
+  std::function<void(const std::string& id)> on_lost;
 
   session_context(net::thread_pool& w, storage::Store& s, metrics& m, logger& l, const Limits& lim)
       : workers(w), store(s), stats(m), log(l), limits(lim) {}
@@ -110,6 +116,10 @@ class live_session : public std::enable_shared_from_this<live_session> {
   // Adds a watcher; with `after`, first replays the logged frames after it.
   void attach(std::shared_ptr<watcher> w, std::optional<std::int64_t> after);
   void detach(const watcher* w);
+  // Another replica owns the session now (a takeover fenced our append, or the heartbeat's
+  // reconcile found it gone): refuse every further input with 503 session_moved, close
+  // the watchers with 1012 so they reconnect (and reach the owner), and tell on_lost.
+  void relinquish(std::string reason);
   // Shutdown: close every watcher with `code`.
   void close_watchers(std::uint16_t code, std::string reason);
   // After the I/O threads stopped (nothing runs on the strand any more): drop
@@ -155,6 +165,7 @@ class live_session : public std::enable_shared_from_this<live_session> {
                   std::vector<std::shared_ptr<const std::string>> frames, storage::Status status);
   void finish_input(input& in, step_reply reply);
   void rebuild_then_resume();  // roll the engine back to the durable log
+  void relinquish_now(const std::string& reason);  // strand
   void serve_reads();          // strand, not busy: answer the reads that waited
   std::optional<std::string> replay(const std::vector<storage::EventRecord>& events);  // engine side
   void refresh_snapshots();                                                            // engine side
@@ -174,6 +185,7 @@ class live_session : public std::enable_shared_from_this<live_session> {
   // Strand side.
   bool busy_ = false;
   bool ended_ = false;
+  bool moved_ = false;  // relinquished: another replica owns the session
   std::int64_t last_seq_ = 0;
   std::deque<input> queue_;
   std::vector<std::function<void(session_snapshot)>> reads_;  // waiting for the step in flight

@@ -109,6 +109,7 @@ struct rest_api::ctx {
   void send(http_response r) {
     api.record(req, route, r.status);
     r.headers.emplace_back("X-Request-Id", req.request_id);
+    r.headers.emplace_back("X-D4GR-Replica", api.services().session_ctx.replica_id);
     api.add_cors(req.origin, r);
     respond(std::move(r));
   }
@@ -261,19 +262,50 @@ void rest_api::add_cors(const std::string& origin, http_response& r) const {
   r.headers.emplace_back("Access-Control-Expose-Headers", "Location, Retry-After, X-Request-Id, ETag");
 }
 
+namespace {
+// Runs `f` and turns what it throws into the answer: a store that cannot be read now
+// (PostgreSQL restarting, an I/O error) is a 503, never a bug.
+template <class Fail, class F>
+void guarded(logger& log, const http_request& req, const std::string& route, Fail&& fail, F&& f) {
+  try {
+    f();
+  } catch (const storage::StorageError& ex) {
+    log.warn("request: the store failed", {{"request_id", req.request_id}, {"route", route}, {"error", ex.what()}});
+    fail(problem_of(ex.to_status(), "the store"));
+  } catch (const std::exception& ex) {
+    log.error("request failed", {{"request_id", req.request_id}, {"route", route}, {"error", ex.what()}});
+    fail(Problem{errc::internal, "internal error"});
+  }
+}
+}  // namespace
+
 void rest_api::handle(http_request req, respond_fn respond) {
   auto c = std::make_shared<ctx>(ctx{*this, std::move(req), std::move(respond), {}});
   c->route = route_of(c->req.segments);
-  try {
-    route(c);
-  } catch (const storage::StorageError& ex) {
-    // A store that cannot be read now (PostgreSQL restarting, an I/O error) is a 503, not a bug.
-    s_.log.warn("request: the store failed", {{"request_id", c->req.request_id}, {"route", c->route}, {"error", ex.what()}});
-    c->fail(problem_of(ex.to_status(), "the store"));
-  } catch (const std::exception& ex) {
-    s_.log.error("request failed", {{"request_id", c->req.request_id}, {"route", c->route}, {"error", ex.what()}});
-    c->fail({errc::internal, "internal error"});
+  auto run = [this, c] {
+    guarded(s_.log, c->req, c->route, [&](const Problem& p) { c->fail(p); }, [&] { route(c); });
+  };
+  // Probes and static files never touch the store: answered at once, on the I/O thread.
+  const bool store_free = c->route == "/healthz" || c->route == "/metrics" || c->route == "static";
+  if (store_free) return run();
+  net::post(s_.blocking, std::move(run));
+}
+
+std::shared_ptr<live_session> rest_api::served_here(ctx& c, const storage::SessionRecord& rec) {
+  auto where = s_.sessions.locate(rec);
+  if (!where) {
+    c.fail(where.problem());
+    return nullptr;
   }
+  if (where->live) return where->live;
+  // Another live replica owns it: the same request, there. 307 keeps the method and body.
+  http_response r;
+  r.status = 307;
+  r.body = json{{"session_id", rec.id}, {"owner", where->owner_id}, {"location", where->owner_address + c.req.target}}.dump();
+  r.headers.emplace_back("Location", where->owner_address + c.req.target);
+  r.headers.emplace_back("X-D4GR-Owner", where->owner_id);
+  c.send(std::move(r));
+  return nullptr;
 }
 
 void rest_api::route(std::shared_ptr<ctx> c) {
@@ -526,8 +558,8 @@ void rest_api::end_session(std::shared_ptr<ctx> c, const std::string& id) {
   if (!rec) return;
   if (!who->can_write(rec->user_id)) return c->fail({errc::forbidden, "this token may read this session but not end it"});
   if (rec->status == storage::SessionStatus::ended) return c->fail({errc::session_ended, "session " + id + " has already ended"});
-  auto live = s_.sessions.find(id);
-  if (!live) return c->fail({errc::internal, "session " + id + " is not loaded on this server"});
+  auto live = served_here(*c, *rec);
+  if (!live) return;
   live->submit_end([this, c, id](step_reply r) {
     if (r.problem) return c->fail(*r.problem);
     auto rec = s_.store.get_session(id);
@@ -544,14 +576,11 @@ std::shared_ptr<live_session> rest_api::writable_session(ctx& c, const std::stri
     c.fail({errc::forbidden, "this token may read this session but not send to it"});
     return nullptr;
   }
-  auto live = s_.sessions.find(id);
-  if (!live) {
-    if (rec->status == storage::SessionStatus::ended)
-      c.fail({errc::session_ended, "session " + id + " has ended; it accepts no more " + what});
-    else
-      c.fail({errc::internal, "session " + id + " is not loaded on this server"});
+  if (rec->status == storage::SessionStatus::ended && !s_.sessions.find(id)) {
+    c.fail({errc::session_ended, "session " + id + " has ended; it accepts no more " + what});
+    return nullptr;
   }
-  return live;
+  return served_here(c, *rec);
 }
 
 void rest_api::post_event(std::shared_ptr<ctx> c, const std::string& id) {
@@ -585,12 +614,8 @@ void rest_api::get_belief(std::shared_ptr<ctx> c, const std::string& id, bool ne
   if (!who) return;
   auto rec = visible_session(*c, *who, id);
   if (!rec) return;
-  auto live = s_.sessions.find(id);
-  if (!live) {
-    if (rec->status == storage::SessionStatus::ended)
-      return c->fail({errc::session_ended, "session " + id + " has ended; its history is at /v1/sessions/" + id + "/history"});
-    return c->fail({errc::internal, "session " + id + " is not loaded on this server"});
-  }
+  auto live = served_here(*c, *rec);
+  if (!live) return;
   live->snapshot([c, id, next_instruction](session_snapshot s) {
     json body = next_instruction ? *s.next_instruction : *s.belief;
     body["session_id"] = id;
@@ -706,8 +731,17 @@ void rest_api::static_file(ctx& c) {
 
 // ---- WebSocket upgrade ----
 
-std::optional<ws_plan> rest_api::prepare_websocket(const http_request& req, const respond_fn& respond) {
-  ctx c{*this, req, respond, "/v1/sessions/{id}/ws"};
+void rest_api::prepare_websocket(http_request req, respond_fn respond, std::function<void(ws_plan)> accept) {
+  auto c = std::make_shared<ctx>(ctx{*this, std::move(req), std::move(respond), "/v1/sessions/{id}/ws"});
+  net::post(s_.blocking, [this, c, accept = std::move(accept)] {
+    std::optional<ws_plan> plan;
+    guarded(s_.log, c->req, c->route, [&](const Problem& p) { c->fail(p); }, [&] { plan = plan_websocket(*c); });
+    if (plan) accept(std::move(*plan));
+  });
+}
+
+std::optional<ws_plan> rest_api::plan_websocket(ctx& c) {
+  const auto& req = c.req;
   const auto& seg = req.segments;
   if (!(seg.size() == 4 && seg[0] == "v1" && seg[1] == "sessions" && seg[3] == "ws")) {
     c.fail({errc::not_found, "WebSocket upgrades are served at /v1/sessions/{id}/ws"});
@@ -734,14 +768,8 @@ std::optional<ws_plan> rest_api::prepare_websocket(const http_request& req, cons
     }
     plan.after = *v;
   }
-  plan.session = s_.sessions.find(rec->id);
-  if (!plan.session) {
-    if (rec->status == storage::SessionStatus::ended)
-      c.fail({errc::session_ended, "session " + rec->id + " has ended; its history is at /v1/sessions/" + rec->id + "/history"});
-    else
-      c.fail({errc::internal, "session " + rec->id + " is not loaded on this server"});
-    return std::nullopt;
-  }
+  plan.session = served_here(c, *rec);
+  if (!plan.session) return std::nullopt;
   plan.read_only = !who->can_write(rec->user_id);
   std::vector<std::string> offered;
   const std::string bearer = bearer_of_protocols(req.websocket_protocols, offered);

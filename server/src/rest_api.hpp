@@ -37,6 +37,7 @@ namespace d4gr::server {
 struct http_request {
   std::string method;  // "GET" (HEAD is answered as GET without a body)
   std::string path;    // the raw path as sent, no query (printable ASCII)
+  std::string target;  // the raw target as sent, path and query (a redirect repeats it)
   std::vector<std::string> segments;  // decoded segments (routing never sees a decoded '/')
   std::map<std::string, std::string> query;  // never logged: it may hold access_token
   std::string body;
@@ -82,6 +83,9 @@ struct api_services {
   metrics& stats;
   logger& log;
   net::thread_pool& workers;
+  // Where requests that touch the store run: never an I/O thread (a slow or restarting
+  // database must not stall other connections), never the engine's workers.
+  net::thread_pool& blocking;
   session_context& session_ctx;
   std::filesystem::path web_root;  // canonical --web directory; empty = no static files
   std::atomic<bool> ready{false};
@@ -94,9 +98,10 @@ class rest_api {
   // Answers `req` through `respond` (once; possibly from another thread).
   void handle(http_request req, respond_fn respond);
 
-  // Checks a WebSocket upgrade request. The plan, or (through `respond`) the
-  // HTTP refusal.
-  std::optional<ws_plan> prepare_websocket(const http_request& req, const respond_fn& respond);
+  // Checks a WebSocket upgrade request on the blocking pool, then calls `accept` with
+  // the plan, or answers the HTTP refusal (or the 307 to the owner) through `respond`.
+  // Exactly one of them runs, once, on a pool thread.
+  void prepare_websocket(http_request req, respond_fn respond, std::function<void(ws_plan)> accept);
 
   // For refusals found outside the router (400, 413, 431 from the parser).
   http_response problem_response(const api::Problem& p, const http_request& req) const;
@@ -121,6 +126,10 @@ class rest_api {
   bool origin_allowed(const std::string& origin) const;
   std::optional<principal> authenticate(ctx& c, bool allow_query_token = false);
   std::optional<storage::SessionRecord> visible_session(ctx& c, const principal& who, const std::string& id);
+  // The live session of `rec` on this replica (taking it over if its owner is gone), or
+  // nullptr after answering: 307 to the live owner, or the problem. Blocking.
+  std::shared_ptr<live_session> served_here(ctx& c, const storage::SessionRecord& rec);
+  std::optional<ws_plan> plan_websocket(ctx& c);
 
   void health(ctx& c);
   void ready(ctx& c);

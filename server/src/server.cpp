@@ -13,6 +13,7 @@
 #include "domain_registry.hpp"
 #include "listener.hpp"
 #include "metrics.hpp"
+#include "replica.hpp"
 #include "rest_api.hpp"
 #include "session_manager.hpp"
 #include "shared_state.hpp"
@@ -135,27 +136,45 @@ int run_server(const Config& config, logger& log) {
   metrics stats;
   authenticator auth(store, cfg.token_cache_ms);
   net::thread_pool workers(static_cast<std::size_t>(cfg.workers));
+  // Store calls of requests (lookups, lists, history, takeovers): a few threads, so a
+  // slow database holds up requests that need it and nothing else.
+  net::thread_pool blocking(static_cast<std::size_t>(std::max(4, cfg.threads * 2)));
   session_context sctx(workers, store, stats, log, cfg.limits);
+  replica self(store, log, cfg.replica_id, std::chrono::milliseconds(cfg.lease_ms));
+  sctx.replica_id = cfg.replica_id;
+  sctx.may_write = [&self] { return self.may_write(); };
   {
     net::io_context ioc(cfg.threads);
     session_manager sessions(ioc, sctx, domains);
 
-    // Restore every open session before serving.
-    const auto t0 = std::chrono::steady_clock::now();
-    const auto restored = sessions.restore_all(cfg.workers);
-    log.info("sessions restored", {{"sessions", restored},
-                                   {"ms", std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count()}});
-
-    api_services svc{cfg, domains, auth, sessions, store, stats, log, workers, sctx, web_root};
-    svc.ready = true;
+    // Listen first (the advertised address needs the port), serve after the restore.
+    api_services svc{cfg, domains, auth, sessions, store, stats, log, workers, blocking, sctx, web_root};
     rest_api api(svc);
     auto state = std::make_shared<shared_state>(api, cfg, stats, log);
     auto lst = std::make_shared<listener>(ioc, state);
     if (auto err = lst->open(cfg.bind, static_cast<unsigned short>(cfg.port)); !err.empty()) {
       log.error("cannot listen", {{"error", err}});
+      blocking.join();
       workers.join();
       return 1;
     }
+    const std::string address = !cfg.advertise_url.empty()
+                                    ? cfg.advertise_url
+                                    : "http://" + (cfg.bind == "0.0.0.0" || cfg.bind == "::" ? std::string("127.0.0.1") : cfg.bind) +
+                                          ":" + std::to_string(lst->port());
+    if (auto err = self.start(address, [&sessions](bool superseded) { sessions.reconcile(superseded); })) {
+      log.error("cannot join the replicas", {{"error", *err}});
+      blocking.join();
+      workers.join();
+      return 1;
+    }
+
+    // Restore the sessions this replica owns before serving.
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto restored = sessions.restore_all(cfg.workers);
+    log.info("sessions restored", {{"sessions", restored}, {"replica_id", cfg.replica_id},
+                                   {"ms", std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count()}});
+    svc.ready = true;
     if (!cfg.port_file.empty() && !write_port_file(cfg.port_file, lst->port()))
       log.warn("cannot write the port file", {{"path", cfg.port_file}});
     log.info("listening", {{"bind", cfg.bind},
@@ -206,10 +225,14 @@ int run_server(const Config& config, logger& log) {
     for (int i = 1; i < cfg.threads; ++i) io_threads.emplace_back([&ioc] { ioc.run(); });
     ioc.run();
     for (auto& t : io_threads) t.join();
+    blocking.join();
     workers.join();
     for (auto& live : sessions.all()) live->forget_watchers_after_stop();
   }
-  // Everything accepted is committed; fold the WAL into the main file.
+  // Everything accepted is committed: our sessions are free for the other replicas now
+  // (not after a forced stop with steps in flight: those wait for the lease to run out).
+  self.stop(/*retire=*/sctx.in_flight.load() == 0);
+  // Fold the WAL into the main file.
   store.stop();
   if (auto st = store.checkpoint(); !st.ok()) log.warn("checkpoint incomplete", {{"status", st.to_string()}});
   log.info("stopped", nlohmann::json::object());

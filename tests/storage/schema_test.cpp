@@ -123,7 +123,8 @@ TEST(Schema, AVersionOneDatabaseMigratesAndKeepsItsRows) {
   EXPECT_TRUE(store.append_sync(request).ok());
   store.stop();
   Database db(path, OpenMode::read_write);
-  EXPECT_EQ(db.query_int64("SELECT count(*) FROM schema_migrations"), 2);
+  EXPECT_EQ(db.query_int64("SELECT count(*) FROM schema_migrations"), latest_schema_version());
+  EXPECT_EQ(store.get_session("s1")->owner_id, std::nullopt);  // old rows: nobody owns them
   EXPECT_EQ(db.query_text("SELECT name FROM schema_migrations WHERE version = 2"),
             std::string(migrations()[1].name));
 }

@@ -63,6 +63,8 @@ enum class errc {
   storage_unavailable, // 503: the store cannot write now (disk full, read-only, I/O error): retry later
   too_many_connections,// 503: the server holds its connection bound (Retry-After)
   precondition_failed, // 412: reserved for conditional writes
+  // Added with replicas (issue 11).
+  session_moved,       // 503: another replica took this session over while the request was in flight: retry
 };
 
 // Stable code name ("unknown_sensor"), title, and HTTP status.
