@@ -17,3 +17,18 @@ add_executable(request_target_tests request_target_test.cpp ${PROJECT_SOURCE_DIR
 target_include_directories(request_target_tests PRIVATE ${PROJECT_SOURCE_DIR}/server/src)
 target_link_libraries(request_target_tests PRIVATE GTest::gtest_main d4gr_warnings)
 gtest_discover_tests(request_target_tests DISCOVERY_TIMEOUT 60)
+
+# Replicas on one PostgreSQL (started by the test, as the storage suite does).
+add_executable(replica_tests harness.cpp replica_test.cpp ${PROJECT_SOURCE_DIR}/tests/storage/postgres_server.cpp)
+target_include_directories(replica_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/storage)
+target_link_libraries(replica_tests PRIVATE d4gr_api d4gr_engine d4gr_storage Boost::headers Threads::Threads GTest::gtest_main d4gr_warnings)
+target_compile_definitions(replica_tests PRIVATE
+  D4GR_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  D4GR_SERVER_BIN="$<TARGET_FILE:d4gr-server>"
+  BOOST_ASIO_NO_DEPRECATED)
+add_dependencies(replica_tests d4gr-server)
+if(D4GR_TSAN AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  target_compile_options(replica_tests PRIVATE -Wno-tsan)
+endif()
+add_test(NAME replica_tests COMMAND replica_tests)
+set_tests_properties(replica_tests PROPERTIES LABELS "server;postgresql" TIMEOUT 300)
