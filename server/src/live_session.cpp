@@ -528,6 +528,7 @@ void live_session::relinquish_now(const std::string& reason) {
   for (auto& w : watchers_) w->finish(1012, "session moved to another replica");
   watchers_.clear();
   if (!ended_) ctx_.stats.sessions_open--;
+  ctx_.stats.sessions_relinquished++;
   if (ctx_.on_lost) ctx_.on_lost(record_.id);
 }
 

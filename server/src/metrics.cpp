@@ -107,6 +107,21 @@ std::string metrics::render(const storage::WriterStats& store, const storage::St
         health.writable ? 1 : 0);
   gauge("d4gr_store_unwritable_transitions_total", "Times the store became unable to write.", "counter",
         health.transitions);
+  if (current_phase) {
+    const auto now = current_phase();
+    out += "# HELP d4gr_phase The server's lifecycle phase: 1 for the current one.\n# TYPE d4gr_phase gauge\n";
+    for (auto p : all_phases)
+      out.append("d4gr_phase{phase=\"").append(to_string(p)).append("\"} ").append(p == now ? "1" : "0").append("\n");
+  }
+  if (lease_fresh)
+    gauge("d4gr_replica_lease_fresh", "1 while this replica's ownership lease is fresh enough to write.", "gauge",
+          lease_fresh() ? 1 : 0);
+  gauge("d4gr_sessions_claimed_total", "Sessions this replica claimed (taken over, or ownerless).", "counter",
+        sessions_claimed.load());
+  gauge("d4gr_sessions_relinquished_total", "Sessions this replica lost to another's takeover.", "counter",
+        sessions_relinquished.load());
+  gauge("d4gr_redirects_total", "Requests answered 307 to the replica that owns their session.", "counter",
+        redirects.load());
   return out;
 }
 

@@ -10,6 +10,9 @@
 //   d4gr_sqlite_commit_seconds                       histogram (group commits, from the store)
 //   d4gr_sqlite_queue_depth, d4gr_sqlite_*_total     from the store's writer stats
 //   d4gr_store_writable, d4gr_store_unwritable_transitions_total   the store's health (disk full, read-only)
+//   d4gr_phase{phase}                                gauge: 1 for the lifecycle phase we are in
+//   d4gr_replica_lease_fresh                         gauge: 1 while this replica may write
+//   d4gr_sessions_claimed_total, d4gr_sessions_relinquished_total, d4gr_redirects_total  ownership
 // Label values are route templates and fixed words only; render escapes them
 // anyway, so no client string can ever shape a line.
 // Safe from any thread: counters and histograms are atomics; the labelled
@@ -19,12 +22,14 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <mutex>
 #include <string>
 #include <tuple>
 
 #include "d4gr/storage/writer.hpp"
+#include "lifecycle.hpp"
 
 namespace d4gr::server {
 
@@ -54,6 +59,11 @@ class metrics {
   std::atomic<std::uint64_t> ws_closed_slow{0};
   std::atomic<std::uint64_t> rate_limited{0};
   std::atomic<std::int64_t> http_connections{0};
+  std::atomic<std::uint64_t> sessions_claimed{0};       // claimed or taken over from another replica
+  std::atomic<std::uint64_t> sessions_relinquished{0};  // lost to a takeover
+  std::atomic<std::uint64_t> redirects{0};              // 307 to the owning replica
+  std::function<server::phase()> current_phase;         // set once by the composition root
+  std::function<bool()> lease_fresh;
 
   std::string render(const storage::WriterStats& store, const storage::StoreHealth& health) const;
 

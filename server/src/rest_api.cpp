@@ -304,6 +304,7 @@ std::shared_ptr<live_session> rest_api::served_here(ctx& c, const storage::Sessi
   r.body = json{{"session_id", rec.id}, {"owner", where->owner_id}, {"location", where->owner_address + c.req.target}}.dump();
   r.headers.emplace_back("Location", where->owner_address + c.req.target);
   r.headers.emplace_back("X-D4GR-Owner", where->owner_id);
+  s_.stats.redirects++;
   c.send(std::move(r));
   return nullptr;
 }
@@ -343,7 +344,7 @@ void rest_api::route(std::shared_ptr<ctx> c) {
   }
   for (const auto& [name, h] : r->methods) {
     if (name != m) continue;
-    if (r->needs_ready && !s_.ready.load()) return c->fail({errc::not_ready, "the server is still restoring sessions"});
+    if (r->needs_ready && !s_.life.restored()) return c->fail({errc::not_ready, "the server is still restoring sessions"});
     return h(*this, c, params);
   }
   http_response res = problem_response({errc::method_not_allowed, c->req.method + " is not allowed here (allowed: " + allowed + ")"}, c->req);
@@ -411,7 +412,11 @@ void rest_api::health(ctx& c) { c.reply(200, {{"status", "ok"}}); }
 
 void rest_api::ready(ctx& c) {
   if (!s_.session_ctx.accepting.load()) return c.fail({errc::shutting_down, "the server is shutting down"});
-  if (!s_.ready.load()) return c.fail({errc::not_ready, "the server is still restoring sessions"});
+  if (!s_.life.restored()) {
+    api::Problem p{errc::not_ready, "the server is " + std::string(to_string(s_.life.now())) + ": not serving yet"};
+    p.retry_after = 1;
+    return c.fail(p);
+  }
   const auto health = s_.store.health();
   if (!health.writable) {
     // Reads still work, but a server that cannot make inputs durable must not get them.
@@ -419,8 +424,17 @@ void rest_api::ready(ctx& c) {
     p.retry_after = 5;
     return c.fail(p);
   }
+  if (s_.session_ctx.may_write && !s_.session_ctx.may_write()) {
+    // The lease lapsed (the database is unreachable from here): another replica may take
+    // our sessions over; a balancer should send nothing new this way.
+    api::Problem p{errc::storage_unavailable, "this replica cannot renew its ownership lease"};
+    p.retry_after = 1;
+    return c.fail(p);
+  }
   const auto info = s_.store.info();
   c.reply(200, {{"status", "ready"},
+                {"phase", to_string(s_.life.now())},
+                {"replica", {{"id", s_.session_ctx.replica_id}, {"may_write", !s_.session_ctx.may_write || s_.session_ctx.may_write()}}},
                 {"sessions_open", s_.sessions.size()},
                 {"store", {{"schema_version", info.schema_version},
                            {"journal_mode", info.journal_mode},
@@ -747,7 +761,7 @@ std::optional<ws_plan> rest_api::plan_websocket(ctx& c) {
     c.fail({errc::not_found, "WebSocket upgrades are served at /v1/sessions/{id}/ws"});
     return std::nullopt;
   }
-  if (!s_.ready.load()) {
+  if (!s_.life.restored()) {
     c.fail({errc::not_ready, "the server is still restoring sessions"});
     return std::nullopt;
   }

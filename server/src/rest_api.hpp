@@ -25,6 +25,7 @@
 #include "config.hpp"
 #include "d4gr/api/problem.hpp"
 #include "domain_registry.hpp"
+#include "lifecycle.hpp"
 #include "logger.hpp"
 #include "metrics.hpp"
 #include "net.hpp"
@@ -88,7 +89,7 @@ struct api_services {
   net::thread_pool& blocking;
   session_context& session_ctx;
   std::filesystem::path web_root;  // canonical --web directory; empty = no static files
-  std::atomic<bool> ready{false};
+  lifecycle& life;                 // the phase (lifecycle.hpp): not ready until restored
 };
 
 class rest_api {

@@ -122,6 +122,7 @@ api::Result<session_manager::location> session_manager::locate(const storage::Se
     sessions_[rec.id] = s.value();
   }
   ctx_.stats.sessions_open++;
+  ctx_.stats.sessions_claimed++;
   ctx_.log.info(previous && *previous != ctx_.replica_id ? "session taken over" : "session claimed",
                 {{"session_id", rec.id},
                  {"from", previous ? nlohmann::json(*previous) : nlohmann::json(nullptr)},
