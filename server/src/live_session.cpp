@@ -477,37 +477,48 @@ void live_session::snapshot(std::function<void(session_snapshot)> done) {
 
 void live_session::attach(std::shared_ptr<watcher> w, std::optional<std::int64_t> after) {
   net::dispatch(strand_, [self = shared_from_this(), w = std::move(w), after]() {
-    if (after) {
-      if (*after > self->last_seq_) {
-        api::Problem p{api::errc::invalid_parameter,
-                       "after=" + std::to_string(*after) + " is beyond the session's last seq " +
-                           std::to_string(self->last_seq_),
-                       "?after"};
-        w->deliver(std::make_shared<const std::string>(api::ws_error_json(p, nullptr, self->last_seq_).dump()),
-                   self->last_seq_);
-      }
-      // Everything durable after `after` (all of it is, up to last_seq_), then live.
-      std::int64_t from = *after;
-      while (from < self->last_seq_) {
-        auto page = self->ctx_.store.history(self->record_.id, from, self->ctx_.limits.max_page);
-        if (page.empty()) break;
-        for (const auto& e : page) {
-          if (e.seq > self->last_seq_) break;
-          w->deliver(std::make_shared<const std::string>(api::frame_text(e.kind, e.seq, e.time_ms, e.payload)), e.seq);
-          from = e.seq;
-        }
-      }
+    if (after && *after > self->last_seq_) {
+      api::Problem p{api::errc::invalid_parameter,
+                     "after=" + std::to_string(*after) + " is beyond the session's last seq " +
+                         std::to_string(self->last_seq_),
+                     "?after"};
+      w->deliver(std::make_shared<const std::string>(api::ws_error_json(p, nullptr, self->last_seq_).dump()),
+                 self->last_seq_);
     }
-    if (self->moved_) {
-      w->finish(1012, "session moved to another replica");
-      return;
-    }
-    if (self->ended_) {
-      w->finish(1000, "session ended");
-      return;
-    }
-    self->watchers_.push_back(w);
+    self->attach_from(w, after ? *after : self->last_seq_);
+  });
+}
+
+void live_session::attach_from(std::shared_ptr<watcher> w, std::int64_t from) {
+  // Strand. Caught up: join the live stream (every later frame comes by broadcast).
+  if (from >= last_seq_) {
+    if (moved_) return w->finish(1012, "session moved to another replica");
+    if (ended_) return w->finish(1000, "session ended");
+    watchers_.push_back(w);
     w->caught_up();
+    return;
+  }
+  // The durable frames after `from` come from the store, read on the blocking pool; what
+  // is appended meanwhile is read by the next round, so nothing falls between the two.
+  const std::int64_t until = last_seq_;
+  net::post(ctx_.blocking, [self = shared_from_this(), w, from, until]() {
+    std::vector<storage::EventRecord> page;
+    bool failed = false;
+    try {
+      page = self->ctx_.store.history(self->record_.id, from, std::min(self->ctx_.limits.max_page, until - from));
+    } catch (const std::exception& ex) {
+      failed = true;
+      self->ctx_.log.error("resume: history read failed", {{"session_id", self->record_.id}, {"error", ex.what()}});
+    }
+    net::post(self->strand_, [self, w, from, failed, page = std::move(page)]() {
+      if (failed || page.empty()) return w->finish(1011, "the history could not be read; reconnect with after=" + std::to_string(from));
+      std::int64_t last = from;
+      for (const auto& e : page) {
+        w->deliver(std::make_shared<const std::string>(api::frame_text(e.kind, e.seq, e.time_ms, e.payload)), e.seq);
+        last = e.seq;
+      }
+      self->attach_from(w, last);
+    });
   });
 }
 

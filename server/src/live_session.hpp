@@ -58,6 +58,7 @@ class watcher {
 // What every session uses; owned by the server, outlives every session.
 struct session_context {
   net::thread_pool& workers;
+  net::thread_pool& blocking;  // store reads (resume pages): never on a strand
   storage::Store& store;
   metrics& stats;
   logger& log;
@@ -72,8 +73,9 @@ struct session_context {
   std::function<bool()> may_write;
   std::function<void(const std::string& id)> on_lost;
 
-  session_context(net::thread_pool& w, storage::Store& s, metrics& m, logger& l, const Limits& lim)
-      : workers(w), store(s), stats(m), log(l), limits(lim) {}
+  session_context(net::thread_pool& w, net::thread_pool& b, storage::Store& s, metrics& m, logger& l,
+                  const Limits& lim)
+      : workers(w), blocking(b), store(s), stats(m), log(l), limits(lim) {}
 };
 
 struct step_reply {
@@ -166,6 +168,7 @@ class live_session : public std::enable_shared_from_this<live_session> {
   void finish_input(input& in, step_reply reply);
   void rebuild_then_resume();  // roll the engine back to the durable log
   void relinquish_now(const std::string& reason);  // strand
+  void attach_from(std::shared_ptr<watcher> w, std::int64_t from);  // strand
   void serve_reads();          // strand, not busy: answer the reads that waited
   std::optional<std::string> replay(const std::vector<storage::EventRecord>& events);  // engine side
   void refresh_snapshots();                                                            // engine side

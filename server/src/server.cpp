@@ -122,7 +122,7 @@ class server_root {
     // Store calls of requests (lookups, lists, history, takeovers): a few threads of their
     // own, so a slow database holds up the requests that need it and nothing else.
     blocking_.emplace(static_cast<std::size_t>(std::max(4, cfg_.threads * 2)));
-    sctx_.emplace(*workers_, *store_, *stats_, log_, cfg_.limits);
+    sctx_.emplace(*workers_, *blocking_, *store_, *stats_, log_, cfg_.limits);
     replica_.emplace(*store_, log_, cfg_.replica_id, std::chrono::milliseconds(cfg_.lease_ms));
     sctx_->replica_id = cfg_.replica_id;
     sctx_->may_write = [r = &*replica_] { return r->may_write(); };

@@ -82,9 +82,9 @@ void websocket_session::fetch_backlog() {
   const std::int64_t page = std::max<std::int64_t>(
       1, std::min<std::int64_t>(l.max_page, static_cast<std::int64_t>(l.ws_queue_messages / 2)));
   fetching_ = true;
-  // The read runs on the worker pool, never on this connection's strand.
+  // The read runs on the blocking pool, never on this connection's strand.
   auto& svc = state_->api.services();
-  net::post(svc.workers, [self = shared_from_this(), &svc, from = *backlog_from_, page]() {
+  net::post(svc.blocking, [self = shared_from_this(), &svc, from = *backlog_from_, page]() {
     std::vector<storage::EventRecord> rows;
     bool failed = false;
     try {
@@ -125,17 +125,25 @@ void websocket_session::arm_auth_timer() {
 
 void websocket_session::on_auth_timer(error_code ec) {
   if (ec || closing_ || close_after_queue_) return;
-  bool valid = true;
-  try {
-    valid = state_->api.services().auth.authenticate(plan_.token_secret).has_value();
-  } catch (const std::exception& ex) {
-    state_->log.warn("websocket token re-check failed", {{"error", ex.what()}});  // keep it; check again
-  }
-  if (!valid) {
-    state_->log.info("websocket closed: token revoked", {{"session_id", plan_.session->id()}, {"token_id", plan_.token_id}});
-    return begin_close(4401, "the token was revoked", /*urgent=*/true);
-  }
-  arm_auth_timer();
+  // The lookup may read the store: on the blocking pool, the verdict back on the strand.
+  auto& svc = state_->api.services();
+  net::post(svc.blocking, [self = shared_from_this(), &svc]() {
+    bool valid = true;
+    try {
+      valid = svc.auth.authenticate(self->plan_.token_secret).has_value();
+    } catch (const std::exception& ex) {
+      svc.log.warn("websocket token re-check failed", {{"error", ex.what()}});  // keep it; check again
+    }
+    net::post(self->ws_.get_executor(), [self, valid]() {
+      if (self->closing_ || self->close_after_queue_) return;
+      if (!valid) {
+        self->state_->log.info("websocket closed: token revoked",
+                               {{"session_id", self->plan_.session->id()}, {"token_id", self->plan_.token_id}});
+        return self->begin_close(4401, "the token was revoked", /*urgent=*/true);
+      }
+      self->arm_auth_timer();
+    });
+  });
 }
 
 void websocket_session::do_read() {
