@@ -683,6 +683,7 @@ components:
         ended_at: {type: [integer, 'null']}
         last_seq: {type: integer, minimum: 0}
         sensor_reliability: {type: [number, 'null']}
+        owner: {type: [string, 'null'], description: the replica that serves the open session now (null when ended or unowned)}
 
     CreateSession:
       type: object

@@ -13,6 +13,7 @@
 
 #include "d4gr/api/domain_json.hpp"
 #include "d4gr/api/messages.hpp"
+#include "d4gr/api/resources.hpp"
 #include "d4gr/api/rules.hpp"
 
 namespace d4gr::server {
@@ -76,28 +77,7 @@ const char* content_type_of(const std::filesystem::path& p) {
   return "application/octet-stream";
 }
 
-json token_json(const storage::TokenRecord& t) {
-  json j{{"id", t.id}, {"scope", storage::to_string(t.scope)}, {"user_ids", t.user_ids}, {"label", t.label},
-         {"created_at", t.created_at_ms}};
-  j["revoked_at"] = t.revoked_at_ms ? json(*t.revoked_at_ms) : json(nullptr);
-  return j;
-}
-
 }  // namespace
-
-json session_json(const storage::SessionRecord& r) {
-  json j{{"id", r.id},
-         {"user_id", r.user_id},
-         {"domain", r.domain},
-         {"policy", r.policy},
-         {"seed", r.seed},
-         {"status", storage::to_string(r.status)},
-         {"created_at", r.created_at_ms},
-         {"last_seq", r.last_seq}};
-  j["sensor_reliability"] = r.sensor_reliability ? json(*r.sensor_reliability) : json(nullptr);
-  j["ended_at"] = r.ended_at_ms ? json(*r.ended_at_ms) : json(nullptr);
-  return j;
-}
 
 // One request in progress.
 struct rest_api::ctx {
@@ -301,7 +281,7 @@ std::shared_ptr<live_session> rest_api::served_here(ctx& c, const storage::Sessi
   // Another live replica owns it: the same request, there. 307 keeps the method and body.
   http_response r;
   r.status = 307;
-  r.body = json{{"session_id", rec.id}, {"owner", where->owner_id}, {"location", where->owner_address + c.req.target}}.dump();
+  r.body = api::owner_redirect_json(rec.id, where->owner_id, where->owner_address + c.req.target).dump();
   r.headers.emplace_back("Location", where->owner_address + c.req.target);
   r.headers.emplace_back("X-D4GR-Owner", where->owner_id);
   s_.stats.redirects++;
@@ -456,15 +436,7 @@ void rest_api::metrics_text(ctx& c) {
 void rest_api::list_domains(ctx& c) {
   if (!authenticate(c)) return;
   json arr = json::array();
-  for (const auto& d : s_.domains.all()) {
-    json goals = json::array();
-    for (MethodId g : d->goals)
-      goals.push_back({{"name", d->methods[static_cast<std::size_t>(g)].name}, {"text", d->methods[static_cast<std::size_t>(g)].text}});
-    std::size_t sensors = 0;
-    for (const auto& a : d->attributes) sensors += a.has_sensor ? 1 : 0;
-    arr.push_back({{"name", d->name}, {"title", d->title}, {"goals", std::move(goals)},
-                   {"steps", d->steps.size()}, {"sensors", sensors}, {"default_reliability", d->default_reliability}});
-  }
+  for (const auto& d : s_.domains.all()) arr.push_back(api::domain_summary_json(*d));
   c.reply(200, {{"domains", std::move(arr)}});
 }
 
@@ -520,7 +492,7 @@ void rest_api::create_session(std::shared_ptr<ctx> c) {
     if (!rec) return c->fail(rec.problem());
     s_.log.info("session created", {{"session_id", rec->id}, {"domain", rec->domain}, {"policy", rec->policy},
                                     {"seed", rec->seed}, {"request_id", c->req.request_id}});
-    c->reply(201, session_json(*rec), {{"Location", "/v1/sessions/" + rec->id}});
+    c->reply(201, api::session_json(*rec), {{"Location", "/v1/sessions/" + rec->id}});
   });
 }
 
@@ -553,7 +525,7 @@ void rest_api::list_sessions(ctx& c) {
     f.offset = *v;
   }
   json arr = json::array();
-  for (const auto& r : s_.store.list_sessions(f)) arr.push_back(session_json(r));
+  for (const auto& r : s_.store.list_sessions(f)) arr.push_back(api::session_json(r));
   c.reply(200, {{"sessions", std::move(arr)}, {"limit", f.limit}, {"offset", f.offset}});
 }
 
@@ -562,7 +534,7 @@ void rest_api::get_session(ctx& c, const std::string& id) {
   if (!who) return;
   auto rec = visible_session(c, *who, id);
   if (!rec) return;
-  c.reply(200, session_json(*rec));
+  c.reply(200, api::session_json(*rec));
 }
 
 void rest_api::end_session(std::shared_ptr<ctx> c, const std::string& id) {
@@ -577,7 +549,7 @@ void rest_api::end_session(std::shared_ptr<ctx> c, const std::string& id) {
   live->submit_end([this, c, id](step_reply r) {
     if (r.problem) return c->fail(*r.problem);
     auto rec = s_.store.get_session(id);
-    c->reply(200, rec ? session_json(*rec) : r.body);
+    c->reply(200, rec ? api::session_json(*rec) : r.body);
   });
 }
 
@@ -683,7 +655,7 @@ void rest_api::create_token(std::shared_ptr<ctx> c) {
     auto t = server::create_token(s_.store, scope, users, label, st);
     if (!t) return c->fail(problem_of(st, "the token"));
     s_.log.info("token created", {{"token_id", t->id}, {"scope", storage::to_string(scope)}, {"request_id", c->req.request_id}});
-    c->reply(201, {{"id", t->id}, {"token", t->secret}, {"scope", storage::to_string(scope)}, {"user_ids", users}, {"label", label}});
+    c->reply(201, api::created_token_json(t->id, t->secret, storage::to_string(scope), users, label));
   });
 }
 
@@ -692,7 +664,7 @@ void rest_api::list_tokens(ctx& c) {
   if (!who) return;
   if (!who->admin()) return c.fail({errc::forbidden, "only an admin token may manage tokens"});
   json arr = json::array();
-  for (const auto& t : s_.store.list_tokens()) arr.push_back(token_json(t));
+  for (const auto& t : s_.store.list_tokens()) arr.push_back(api::token_json(t));
   c.reply(200, {{"tokens", std::move(arr)}});
 }
 

@@ -159,6 +159,4 @@ class rest_api {
   api_services& s_;
 };
 
-nlohmann::json session_json(const storage::SessionRecord& r);
-
 }  // namespace d4gr::server
