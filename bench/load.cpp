@@ -183,8 +183,10 @@ class client : public std::enable_shared_from_this<client> {
     const auto now = clock_type::now();
     json f = json::parse(beast::buffers_to_string(buf_.data()), nullptr, false);
     buf_.consume(buf_.size());
+    // An event ({seq, time, kind, id?, data}) or a control frame ({type: pong | error}).
     const std::string type = f.value("type", "");
-    if (type == "belief" && f.contains("id") && f["id"].is_number_integer()) {
+    const std::string kind = f.value("kind", "");
+    if (kind == "belief" && f.contains("id") && f["id"].is_number_integer()) {
       auto it = pending_.find(f["id"].get<std::int64_t>());
       if (it != pending_.end()) {
         const double ms = std::chrono::duration<double, std::milli>(now - it->second).count();
@@ -194,7 +196,8 @@ class client : public std::enable_shared_from_this<client> {
           ++st_.decided_measured;
           st_.latencies_ms.push_back(ms);
         }
-        if (f.contains("decision") && f["decision"].value("kind", "") == "ask") ++st_.questions;
+        const json& data = f.contains("data") ? f["data"] : f;
+        if (data.is_object() && data.contains("decision") && data["decision"].value("kind", "") == "ask") ++st_.questions;
         pending_.erase(it);
       }
     } else if (type == "error") {

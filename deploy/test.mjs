@@ -150,11 +150,11 @@ test('the WebSocket through nginx reaches the owner too', async () => {
     const first = await c.ws.next();
     assert.equal(first.seq, 1, 'the replay starts at seq 1: the owner has the history');
     c.ws.send({ type: 'sensor', readings: { 'hand_1.dry': 'yes' }, id: 'lb' });
-    const ack = await c.ws.until((m) => m.type === 'ack' && m.id === 'lb');
-    assert.equal(ack.input, 'sensor');
+    const ack = await c.ws.until((m) => m.kind === 'sensor' && m.id === 'lb');
+    assert.equal(ack.data.source, 'ws');
     c.ws.close();
     const mine = await replicas[r].api('GET', `/v1/sessions/${id}/history?limit=1000`, admin);
-    assert.ok(mine.json.events.some((e) => e.kind === 'sensor' && e.payload.id === 'lb'), 'the owner logged the WebSocket input');
+    assert.ok(mine.json.events.some((e) => e.kind === 'sensor' && e.id === 'lb'), 'the owner logged the WebSocket input');
   }
 });
 
@@ -198,7 +198,8 @@ test('after a replica restarts, its sessions still route to it and are restored'
     const res = await lb('POST', `/v1/sessions/${id}/events`, device, { readings: { 'faucet_1.state': 'off' } });
     assert.equal(res.status, 200, res.text);
     assert.equal(replicaOf(res.upstream), r);
-    assert.ok(res.json.seq > 10, `the restored session continues its log (seq ${res.json.seq})`);
+    const seq = res.json.events[0].seq;
+    assert.ok(seq > 10, `the restored session continues its log (seq ${seq})`);
   }
   // Routes without a session still work through nginx.
   assert.equal((await lb('GET', '/v1/domains', device)).status, 200);

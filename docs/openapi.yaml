@@ -33,6 +33,13 @@ info:
     endpoint pages through that log; the WebSocket (`/v1/sessions/{id}/ws`) streams it
     live, and `?after=SEQ` first replays what a reconnecting client missed. See
     `x-websocket` below and the `Ws*` schemas.
+
+    **One event shape.** A logged event looks the same wherever the server emits it —
+    a history item, a WebSocket stream frame, an entry of a step reply's `events` —
+    the `Event` schema: `{seq, time, kind, id?, data}`. `seq` is always the event's own
+    seq; the session's last seq is always called `last_seq` (step replies, GET /belief,
+    GET /next-instruction, WebSocket `pong` and `error`). docs/server.md lists what
+    changed from the earlier shapes.
   license:
     name: see the repository
 servers:
@@ -66,22 +73,21 @@ x-websocket:
     speech: {$ref: '#/components/schemas/WsSpeech'}
     ping: {$ref: '#/components/schemas/WsPing'}
   server_to_client:
-    ack: {$ref: '#/components/schemas/WsAck'}
-    question: {$ref: '#/components/schemas/WsQuestion'}
-    instruction: {$ref: '#/components/schemas/WsInstruction'}
-    belief: {$ref: '#/components/schemas/WsBelief'}
+    # A frame with `kind` is a logged event (the Event schema, exactly a history
+    # item); a frame with `type` is a control message to this connection only.
+    event: {$ref: '#/components/schemas/Event'}
     error: {$ref: '#/components/schemas/WsError'}
     pong: {$ref: '#/components/schemas/WsPong'}
   ordering: |
-    One step's frames come in log order: the input's `ack` (input = sensor |
-    speech | end), then a `question` or an `instruction` if the policy decided
-    one, then the `belief` summary. Every watcher of a session sees the same
-    ordered stream. A successful input gets no separate reply: its `ack` arrives
-    with the stream (carrying the client's `id`). A refused input gets an `error`
-    frame with the client's `id`.
+    One step's events come in log order: the input (kind sensor | speech | end),
+    then a `question` or an `instruction` if the policy decided one, then the
+    `belief` summary. Every watcher of a session sees the same ordered stream.
+    A successful input gets no separate reply: its input event arrives with the
+    stream (carrying the client's `id`). A refused input gets an `error` frame
+    with the client's `id`.
   read_only: A caregiver token's connection only watches; a sensor or speech frame on it is answered with an `error` frame, code `forbidden`.
   close_codes:
-    1000: the session ended (after the `end` ack)
+    1000: the session ended (after the `end` event)
     1001: idle timeout (no message or pong for --ws-idle-timeout seconds) or server shutdown
     1003: a binary frame
     1008: slow reader (the per-connection queue bound was exceeded)
@@ -380,10 +386,10 @@ paths:
                 allOf:
                   - $ref: '#/components/schemas/Belief'
                   - type: object
-                    required: [session_id, seq, world]
+                    required: [session_id, last_seq, world]
                     properties:
                       session_id: {type: string}
-                      seq: {type: integer}
+                      last_seq: {type: integer, minimum: 0, description: the session's last seq (the step this belief is of)}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '404': {$ref: '#/components/responses/NotFound'}
         '405': {$ref: '#/components/responses/MethodNotAllowed'}
@@ -745,11 +751,15 @@ components:
 
     StepReplyBase:
       type: object
-      required: [session_id, seq, last_seq, belief]
+      required: [session_id, events, last_seq, belief]
       properties:
         session_id: {type: string}
-        seq: {type: integer, minimum: 1, description: the seq of this input in the session's log}
-        last_seq: {type: integer, minimum: 1, description: the seq of the last item this step logged (its belief)}
+        events:
+          description: the events this step logged, in order (the input first; its seq is `events[0].seq`), each exactly as history and the stream show it
+          type: array
+          minItems: 1
+          items: {$ref: '#/components/schemas/Event'}
+        last_seq: {type: integer, minimum: 1, description: the session's last seq when the reply was made (the last event of this step)}
         belief:
           description: the belief after this step, with the world marginals (as GET /belief)
           $ref: '#/components/schemas/Belief'
@@ -848,7 +858,7 @@ components:
 
     NextInstruction:
       type: object
-      required: [goal, instructions, session_id, seq]
+      required: [goal, instructions, session_id, last_seq]
       properties:
         goal:
           oneOf:
@@ -858,23 +868,79 @@ components:
           type: array
           items: {$ref: '#/components/schemas/Instruction'}
         session_id: {type: string}
-        seq: {type: integer}
+        last_seq: {type: integer, minimum: 0, description: the session's last seq}
 
-    HistoryItem:
+    Event:
+      description: |
+        One logged event, the same object in history pages, WebSocket stream frames
+        and step replies: `{seq, time, kind, id?, data}`. `seq` is the event's own seq
+        (1, 2, ... per session); `time` the server's clock (ms since the Unix epoch);
+        `id` the client's id of the WebSocket input that caused it (absent otherwise);
+        `data` the kind's members. Members may come in any order.
+      oneOf:
+        - $ref: '#/components/schemas/SensorEventLogged'
+        - $ref: '#/components/schemas/SpeechEventLogged'
+        - $ref: '#/components/schemas/EndEventLogged'
+        - $ref: '#/components/schemas/QuestionEventLogged'
+        - $ref: '#/components/schemas/InstructionEventLogged'
+        - $ref: '#/components/schemas/BeliefEventLogged'
+
+    SensorEventLogged:
       type: object
-      required: [seq, time, kind, payload]
+      required: [seq, time, kind, data]
       properties:
         seq: {type: integer, minimum: 1}
-        time: {type: integer, description: ms since the Unix epoch (server clock)}
-        kind: {type: string, enum: [sensor, speech, question, instruction, belief, end]}
-        payload:
-          description: 'by kind: sensor - SensorLogged; speech - SpeechLogged; question - Question; instruction - Instruction; belief - BeliefLogged; end - {source}'
-          oneOf:
-            - $ref: '#/components/schemas/SensorLogged'
-            - $ref: '#/components/schemas/SpeechLogged'
-            - $ref: '#/components/schemas/StepRef'
-            - $ref: '#/components/schemas/BeliefLogged'
-            - $ref: '#/components/schemas/EndLogged'
+        time: {type: integer}
+        kind: {const: sensor}
+        id: {$ref: '#/components/schemas/WsClientId'}
+        data: {$ref: '#/components/schemas/SensorLogged'}
+
+    SpeechEventLogged:
+      type: object
+      required: [seq, time, kind, data]
+      properties:
+        seq: {type: integer, minimum: 1}
+        time: {type: integer}
+        kind: {const: speech}
+        id: {$ref: '#/components/schemas/WsClientId'}
+        data: {$ref: '#/components/schemas/SpeechLogged'}
+
+    EndEventLogged:
+      type: object
+      required: [seq, time, kind, data]
+      properties:
+        seq: {type: integer, minimum: 1}
+        time: {type: integer}
+        kind: {const: end}
+        data: {$ref: '#/components/schemas/EndLogged'}
+
+    QuestionEventLogged:
+      type: object
+      required: [seq, time, kind, data]
+      properties:
+        seq: {type: integer, minimum: 1}
+        time: {type: integer}
+        kind: {const: question}
+        data: {$ref: '#/components/schemas/StepRef'}
+
+    InstructionEventLogged:
+      type: object
+      required: [seq, time, kind, data]
+      properties:
+        seq: {type: integer, minimum: 1}
+        time: {type: integer}
+        kind: {const: instruction}
+        data: {$ref: '#/components/schemas/Instruction'}
+
+    BeliefEventLogged:
+      type: object
+      required: [seq, time, kind, data]
+      properties:
+        seq: {type: integer, minimum: 1}
+        time: {type: integer}
+        kind: {const: belief}
+        id: {$ref: '#/components/schemas/WsClientId'}
+        data: {$ref: '#/components/schemas/BeliefLogged'}
 
     SensorLogged:
       type: object
@@ -883,7 +949,6 @@ components:
         readings: {type: object, additionalProperties: {type: string}}
         source: {type: string, enum: [http, ws]}
         client_time: {type: integer}
-        id: {type: [string, integer]}
 
     SpeechLogged:
       type: object
@@ -893,7 +958,6 @@ components:
         answer: {type: string, enum: ['yes', 'no', unclear]}
         applied: {type: boolean}
         source: {type: string, enum: [http, ws]}
-        id: {type: [string, integer]}
 
     BeliefLogged:
       allOf:
@@ -904,7 +968,6 @@ components:
             decision: {$ref: '#/components/schemas/Decision'}
             step_completed: {type: boolean}
             closed_unanswered: {type: boolean}
-            id: {type: [string, integer]}
 
     EndLogged:
       type: object
@@ -919,7 +982,7 @@ components:
         session_id: {type: string}
         events:
           type: array
-          items: {$ref: '#/components/schemas/HistoryItem'}
+          items: {$ref: '#/components/schemas/Event'}
         has_more: {type: boolean}
         next_after: {type: [integer, 'null'], description: the seq to pass as `after` for the next page; null on an empty page}
 
@@ -978,7 +1041,7 @@ components:
 
     WsClientId:
       type: [string, integer]
-      description: optional; echoed in the ack (inside the logged payload) or the error of this input
+      description: optional; echoed as the `id` of every event this input logged, or of the error frame that refused it
 
     WsSensor:
       type: object
@@ -1006,57 +1069,12 @@ components:
         type: {const: ping}
         id: {$ref: '#/components/schemas/WsClientId'}
 
-    WsFrameBase:
-      type: object
-      required: [type, seq, time]
-      properties:
-        seq: {type: integer, minimum: 1}
-        time: {type: integer}
-
-    WsAck:
-      description: a logged input - the logged payload's members (SensorLogged, SpeechLogged or EndLogged) plus type, input, seq, time
-      allOf:
-        - $ref: '#/components/schemas/WsFrameBase'
-        - type: object
-          required: [input]
-          properties:
-            type: {const: ack}
-            input: {type: string, enum: [sensor, speech, end]}
-        - oneOf:
-            - $ref: '#/components/schemas/SensorLogged'
-            - $ref: '#/components/schemas/SpeechLogged'
-            - $ref: '#/components/schemas/EndLogged'
-
-    WsQuestion:
-      allOf:
-        - $ref: '#/components/schemas/WsFrameBase'
-        - $ref: '#/components/schemas/StepRef'
-        - type: object
-          properties:
-            type: {const: question}
-
-    WsInstruction:
-      allOf:
-        - $ref: '#/components/schemas/WsFrameBase'
-        - $ref: '#/components/schemas/Instruction'
-        - type: object
-          properties:
-            type: {const: instruction}
-
-    WsBelief:
-      allOf:
-        - $ref: '#/components/schemas/WsFrameBase'
-        - $ref: '#/components/schemas/BeliefLogged'
-        - type: object
-          properties:
-            type: {const: belief}
-
     WsError:
       type: object
-      required: [type, seq, code, status, title, detail]
+      required: [type, last_seq, code, status, title, detail]
       properties:
         type: {const: error}
-        seq: {type: integer, minimum: 0, description: the session's last seq as this connection knows it}
+        last_seq: {type: integer, minimum: 0, description: the session's last seq as this connection knows it}
         code: {$ref: '#/components/schemas/ProblemCode'}
         status: {type: integer}
         title: {type: string}
@@ -1068,8 +1086,8 @@ components:
 
     WsPong:
       type: object
-      required: [type, seq]
+      required: [type, last_seq]
       properties:
         type: {const: pong}
-        seq: {type: integer, minimum: 0}
+        last_seq: {type: integer, minimum: 0, description: the seq of the last event sent to this connection (a pong follows every frame queued before it)}
         id: {$ref: '#/components/schemas/WsClientId'}

@@ -1,5 +1,7 @@
 #include "d4gr/api/messages.hpp"
 
+#include "d4gr/api/event_log.hpp"
+
 #include "json_error.hpp"
 
 #include <algorithm>
@@ -457,13 +459,6 @@ std::string splice_object(const json& extra, std::string_view object_text) {
   return head;
 }
 
-std::string frame_text(std::string_view kind, std::int64_t seq, std::int64_t time_ms, std::string_view payload_text) {
-  const auto type = frame_type(kind);
-  json extra{{"type", type}, {"seq", seq}, {"time", time_ms}};
-  if (type == "ack") extra["input"] = kind;
-  return splice_object(extra, payload_text.empty() ? std::string_view("{}") : payload_text);
-}
-
 json next_instruction_json(const Session& session, std::size_t max_count) {
   const Domain& d = session.domain();
   const StepSummary& s = session.belief().summary();
@@ -487,28 +482,10 @@ json next_instruction_json(const Session& session, std::size_t max_count) {
 json history_page_json(std::string_view session_id, std::span<const HistoryItem> items, bool has_more) {
   json events = json::array();
   for (const auto& it : items) {
-    json payload = json::parse(it.payload.begin(), it.payload.end(), nullptr, false);
-    events.push_back({{"seq", it.seq}, {"time", it.time_ms}, {"kind", it.kind}, {"payload", std::move(payload)}});
+    events.push_back(event_json(it.seq, it.time_ms, it.kind, it.payload));
   }
   json j{{"session_id", session_id}, {"events", std::move(events)}, {"has_more", has_more}};
   j["next_after"] = items.empty() ? nlohmann::json(nullptr) : nlohmann::json(items.back().seq);
-  return j;
-}
-
-std::string_view frame_type(std::string_view kind) {
-  if (kind == "question") return "question";
-  if (kind == "instruction") return "instruction";
-  if (kind == "belief") return "belief";
-  return "ack";  // sensor, speech, end
-}
-
-json frame_json(std::string_view kind, std::int64_t seq, std::int64_t time_ms, const json& payload) {
-  json j = payload.is_object() ? payload : json::object();
-  const auto type = frame_type(kind);
-  j["type"] = type;
-  if (type == "ack") j["input"] = kind;
-  j["seq"] = seq;
-  j["time"] = time_ms;
   return j;
 }
 

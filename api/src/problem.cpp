@@ -160,12 +160,12 @@ nlohmann::json problem_json(const Problem& p, std::string_view instance, std::st
   return j;
 }
 
-nlohmann::json ws_error_json(const Problem& p, const nlohmann::json* client_id, std::int64_t seq) {
+nlohmann::json ws_error_json(const Problem& p, const nlohmann::json* client_id, std::int64_t last_seq) {
   nlohmann::json j;
   j["type"] = "error";
   if (client_id && client_id->is_string()) j["id"] = utf8_or_replaced(client_id->get_ref<const std::string&>());
   else if (client_id && !client_id->is_null()) j["id"] = *client_id;
-  j["seq"] = seq;
+  j["last_seq"] = last_seq;
   j["code"] = code_name(p.code);
   j["status"] = p.status();
   j["title"] = title(p.code);

@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "d4gr/api/event_log.hpp"
 #include "store_status.hpp"
 
 namespace d4gr::server {
@@ -27,34 +28,6 @@ SessionConfig config_of(const storage::SessionRecord& r) {
   return c;
 }
 
-bool is_input(const std::string& kind) { return kind == "sensor" || kind == "speech" || kind == "end"; }
-
-std::optional<Decision> decision_from_json(const Domain& d, const json& j) {
-  if (!j.is_object() || !j.contains("kind")) return std::nullopt;
-  Decision out;
-  const std::string kind = j.value("kind", "");
-  auto step_of = [&](const json& x) -> std::optional<StepId> {
-    if (!x.is_object() || !x.contains("step") || !x["step"].is_string()) return std::nullopt;
-    return d.find_step(x["step"].get<std::string>());
-  };
-  if (kind == "wait") {
-    out.kind = DecisionKind::wait;
-  } else if (kind == "ask") {
-    out.kind = DecisionKind::ask;
-    auto s = step_of(j.value("question", json()));
-    if (!s) return std::nullopt;
-    out.question = Question{*s, j["question"].value("text", "")};
-  } else if (kind == "inform") {
-    out.kind = DecisionKind::inform;
-    auto s = step_of(j.value("instruction", json()));
-    if (!s) return std::nullopt;
-    out.instruction = Instruction{*s, j["instruction"].value("text", ""), j["instruction"].value("probability", 0.0)};
-  } else {
-    return std::nullopt;
-  }
-  return out;
-}
-
 }  // namespace
 
 live_session::live_session(session_context& ctx, strand_type strand, storage::SessionRecord record,
@@ -71,40 +44,38 @@ live_session::live_session(session_context& ctx, strand_type strand, storage::Se
 std::optional<std::string> live_session::replay(const std::vector<storage::EventRecord>& events) {
   engine_ = std::make_unique<Session>(domain_, config_of(record_), static_cast<std::uint64_t>(record_.seed));
   last_inference_.reset();
-  std::optional<json> last_belief;
+  // The whole log through the codec first: a row it refuses stops the replay.
+  std::vector<api::LoggedEvent> logged;
+  logged.reserve(events.size());
+  for (const auto& e : events) {
+    auto v = api::decode(*domain_, e.kind, e.payload);
+    if (!v) {
+      const auto& p = v.problem();
+      std::string msg = "seq " + std::to_string(e.seq) + ": " + p.detail;
+      if (!p.field.empty()) msg += " (at " + p.field + ")";
+      return msg;
+    }
+    logged.push_back(std::move(v.value()));
+  }
+  const api::BeliefLogged* last_belief = nullptr;
   try {
-    for (std::size_t i = 0; i < events.size(); ++i) {
+    for (std::size_t i = 0; i < logged.size(); ++i) {
       const auto& e = events[i];
-      if (e.kind == "belief") {
-        last_belief = json::parse(e.payload);
-        continue;
-      }
-      if (e.kind == "end") break;
-      if (e.kind == "sensor") {
-        const json p = json::parse(e.payload);
-        std::vector<SensorReading> readings;
-        for (auto it = p.at("readings").begin(); it != p.at("readings").end(); ++it) {
-          auto a = domain_->find_attribute(it.key());
-          if (!a) return "seq " + std::to_string(e.seq) + ": unknown sensor \"" + it.key() + "\"";
-          auto v = domain_->attributes[static_cast<std::size_t>(*a)].find_value(it.value().get<std::string>());
-          if (!v) return "seq " + std::to_string(e.seq) + ": unknown value of \"" + it.key() + "\"";
-          readings.push_back({*a, *v});
-        }
+      if (const auto* b = std::get_if<api::BeliefLogged>(&logged[i])) {
+        last_belief = b;
+      } else if (std::holds_alternative<api::EndLogged>(logged[i])) {
+        break;
+      } else if (const auto* s = std::get_if<api::SensorLogged>(&logged[i])) {
         // The decision recorded for this step is in its belief event.
-        std::optional<Decision> decision;
-        for (std::size_t k = i + 1; k < events.size() && !is_input(events[k].kind); ++k)
-          if (events[k].kind == "belief") {
-            decision = decision_from_json(*domain_, json::parse(events[k].payload).value("decision", json()));
-            break;
-          }
-        if (!decision) return "seq " + std::to_string(e.seq) + ": no recorded decision for this sensor event";
-        StepOutcome o = engine_->observe(readings, decision);
+        const api::BeliefLogged* recorded = nullptr;
+        for (std::size_t k = i + 1; k < logged.size() && !api::is_input_kind(api::kind_of(logged[k])); ++k)
+          if ((recorded = std::get_if<api::BeliefLogged>(&logged[k]))) break;
+        if (!recorded) return "seq " + std::to_string(e.seq) + ": no recorded decision for this sensor event";
+        StepOutcome o = engine_->observe(s->readings, recorded->decision);
         last_inference_ = std::move(o.inference);
-      } else if (e.kind == "speech") {
-        const json p = json::parse(e.payload);
-        AnswerOutcome a = engine_->answer(p.at("text").get<std::string>());
-        if (p.value("applied", a.applied) != a.applied)
-          return "seq " + std::to_string(e.seq) + ": the answer replays differently";
+      } else if (const auto* sp = std::get_if<api::SpeechLogged>(&logged[i])) {
+        AnswerOutcome a = engine_->answer(sp->text);
+        if (sp->applied != a.applied) return "seq " + std::to_string(e.seq) + ": the answer replays differently";
       }
     }
   } catch (const std::exception& ex) {
@@ -112,20 +83,14 @@ std::optional<std::string> live_session::replay(const std::vector<storage::Event
   }
   refresh_snapshots();
   // Self-check: the replayed belief must be the one that was acknowledged.
-  if (last_belief) {
-    const json& now = *engine_view_.summary;
-    json then = *last_belief;
-    for (const char* k : {"decision", "step_completed", "closed_unanswered", "id"}) then.erase(k);
-    if (now != then)
-      ctx_.log.warn("restored belief differs from the logged one", {{"session_id", record_.id}});
-  }
+  if (last_belief && *engine_view_.summary != last_belief->summary)
+    ctx_.log.warn("restored belief differs from the logged one", {{"session_id", record_.id}});
   return std::nullopt;
 }
 
 void live_session::refresh_snapshots() {
   auto summary = std::make_shared<const json>(
       api::belief_json(*engine_, last_inference_ ? &*last_inference_ : nullptr, /*with_world=*/false));
-  engine_view_.summary_text = std::make_shared<const std::string>(summary->dump());
   engine_view_.summary = std::move(summary);
   engine_view_.world.reset();
   engine_view_.next_instruction.reset();
@@ -150,45 +115,41 @@ live_session::outcome live_session::run_engine(const input& in) {
   outcome out;
   const auto t0 = std::chrono::steady_clock::now();
   const bool http = in.source == "http";
-  // The belief event: the summary text with this step's decision spliced in front.
-  auto belief_event = [&](const Decision& d, bool step_completed, bool closed_unanswered) {
-    json extra{{"decision", api::decision_json(*domain_, d)},
-               {"step_completed", step_completed},
-               {"closed_unanswered", closed_unanswered}};
-    if (!in.client_id.is_null()) extra["id"] = in.client_id;
-    out.events.emplace_back("belief", api::splice_object(extra, *engine_view_.summary_text));
+  auto log = [&](api::LoggedEvent e) {
+    auto row = api::encode(*domain_, e);
+    // The event object is built here, off the strand; the strand only numbers it.
+    out.objects.push_back(api::event_json(0, 0, row.kind, row.payload));
+    out.events.emplace_back(std::move(row.kind), std::move(row.payload));
+  };
+  // The decision asked or told, then the belief summary with this step's decision.
+  auto log_decision = [&](const Decision& d) {
+    if (d.question) log(api::QuestionLogged{*d.question});
+    if (d.instruction) log(api::InstructionLogged{*d.instruction});
+  };
+  auto log_belief = [&](const Decision& d, bool step_completed, bool closed_unanswered) {
+    log(api::BeliefLogged{d, step_completed, closed_unanswered, in.client_id, *engine_view_.summary});
   };
   try {
     if (in.kind == input_kind::sensor) {
       StepOutcome o = engine_->observe(in.readings);
       last_inference_ = o.inference;
-      json sensor{{"readings", api::readings_json(*domain_, in.readings)}, {"source", in.source}};
-      if (in.client_time) sensor["client_time"] = *in.client_time;
-      if (!in.client_id.is_null()) sensor["id"] = in.client_id;
-      out.events.emplace_back("sensor", sensor.dump());
-      if (o.decision.question) out.events.emplace_back("question", api::question_json(*domain_, *o.decision.question).dump());
-      if (o.decision.instruction)
-        out.events.emplace_back("instruction", api::instruction_json(*domain_, *o.decision.instruction).dump());
+      log(api::SensorLogged{in.readings, in.client_time, in.client_id, in.source});
+      log_decision(o.decision);
       refresh_snapshots();
       if (http) engine_view_.world = std::make_shared<const json>(api::world_json(*engine_));
-      belief_event(o.decision, o.step_completed, o.closed_unanswered);
+      log_belief(o.decision, o.step_completed, o.closed_unanswered);
       if (http)
         out.reply = {{"decision", api::decision_json(*domain_, o.decision)},
                      {"step_completed", o.step_completed},
                      {"closed_unanswered", o.closed_unanswered}};
     } else {
       AnswerOutcome a = engine_->answer(in.text);
-      json speech{{"text", in.text}, {"answer", to_string(a.answer)}, {"applied", a.applied}, {"source", in.source}};
-      if (!in.client_id.is_null()) speech["id"] = in.client_id;
-      out.events.emplace_back("speech", speech.dump());
+      log(api::SpeechLogged{in.text, a.answer, a.applied, in.client_id, in.source});
       if (a.applied) {
-        if (a.decision.question)
-          out.events.emplace_back("question", api::question_json(*domain_, *a.decision.question).dump());
-        if (a.decision.instruction)
-          out.events.emplace_back("instruction", api::instruction_json(*domain_, *a.decision.instruction).dump());
+        log_decision(a.decision);
         refresh_snapshots();
         if (http) engine_view_.world = std::make_shared<const json>(api::world_json(*engine_));
-        belief_event(a.decision, a.step_completed, false);
+        log_belief(a.decision, a.step_completed, false);
       }
       if (http)
         out.reply = {{"answer", to_string(a.answer)},
@@ -312,7 +273,9 @@ void live_session::pump() {
     if (in->kind == input_kind::end) {
       // Ending needs no engine work: straight to the log.
       auto out = std::make_shared<outcome>();
-      out->events.emplace_back("end", json{{"source", in->source}}.dump());
+      auto row = api::encode(*domain_, api::EndLogged{in->source});
+      out->objects.push_back(api::event_json(0, 0, row.kind, row.payload));
+      out->events.emplace_back(std::move(row.kind), std::move(row.payload));
       out->belief = view_;
       on_engine_done(in, out);
       return;
@@ -339,8 +302,15 @@ void live_session::on_engine_done(std::shared_ptr<input> in, std::shared_ptr<out
   const std::int64_t first = last_seq_ + 1;
   std::vector<std::shared_ptr<const std::string>> frames;
   std::int64_t seq = first;
-  for (auto& [kind, payload] : out->events) {
-    frames.push_back(std::make_shared<const std::string>(api::frame_text(kind, seq, t, payload)));
+  out->published = json::array();
+  for (std::size_t i = 0; i < out->events.size(); ++i) {
+    auto& [kind, payload] = out->events[i];
+    // The event object (event_log.hpp): the stream frame, and the REST reply's events.
+    json& ev = out->objects[i];
+    ev["seq"] = seq;
+    ev["time"] = t;
+    frames.push_back(std::make_shared<const std::string>(ev.dump(-1, ' ', false, json::error_handler_t::replace)));
+    if (in->source == "http") out->published.push_back(std::move(ev));
     storage::EventRecord e;
     e.seq = seq;
     e.time_ms = t;
@@ -386,7 +356,7 @@ void live_session::on_durable(std::shared_ptr<input> in, std::shared_ptr<outcome
   broadcast(frames, first_seq);
   json body = out->reply.is_object() ? out->reply : json::object();
   body["session_id"] = record_.id;
-  body["seq"] = first_seq;
+  body["events"] = std::move(out->published);
   body["last_seq"] = last_seq_;
   if (in->kind == input_kind::end) {
     ended_ = true;
@@ -458,7 +428,7 @@ void live_session::attach(std::shared_ptr<watcher> w, std::optional<std::int64_t
         if (page.empty()) break;
         for (const auto& e : page) {
           if (e.seq > self->last_seq_) break;
-          w->deliver(std::make_shared<const std::string>(api::frame_text(e.kind, e.seq, e.time_ms, e.payload)), e.seq);
+          w->deliver(std::make_shared<const std::string>(api::event_text(e.seq, e.time_ms, e.kind, e.payload)), e.seq);
           from = e.seq;
         }
       }

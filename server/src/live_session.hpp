@@ -136,12 +136,13 @@ class live_session : public std::enable_shared_from_this<live_session> {
     std::shared_ptr<const nlohmann::json> summary;  // belief_json without world
     std::shared_ptr<const nlohmann::json> world;             // null until needed
     std::shared_ptr<const nlohmann::json> next_instruction;  // null until needed
-    std::shared_ptr<const std::string> summary_text;
     nlohmann::json full() const;  // summary + world
   };
   struct outcome {
-    std::vector<std::pair<std::string, std::string>> events;  // kind, payload (JSON text)
+    std::vector<std::pair<std::string, std::string>> events;  // kind, payload (JSON text, api::encode)
     nlohmann::json reply;                                      // HTTP inputs only
+    std::vector<nlohmann::json> objects;  // per event: its event object (api::event_json), seq and time unset
+    nlohmann::json published;  // HTTP inputs: the step's event objects, numbered, for the reply
     view belief;
     double engine_seconds = 0.0;
     std::optional<std::string> failure;

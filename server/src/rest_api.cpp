@@ -594,7 +594,7 @@ void rest_api::get_belief(std::shared_ptr<ctx> c, const std::string& id, bool ne
   live->snapshot([c, id, next_instruction](session_snapshot s) {
     json body = next_instruction ? *s.next_instruction : *s.belief;
     body["session_id"] = id;
-    body["seq"] = s.last_seq;
+    body["last_seq"] = s.last_seq;  // the session's last seq (`seq` only ever names an event's own)
     c->reply(200, body);
   });
 }

@@ -1,5 +1,6 @@
 #include "websocket_session.hpp"
 
+#include "d4gr/api/event_log.hpp"
 #include "d4gr/api/messages.hpp"
 
 namespace d4gr::server {
@@ -98,7 +99,7 @@ void websocket_session::fetch_backlog() {
       if (failed) return self->begin_close(1011, "the history could not be read; reconnect with after=" +
                                                      std::to_string(*self->backlog_from_));
       for (const auto& e : rows) {
-        self->send_now(std::make_shared<const std::string>(api::frame_text(e.kind, e.seq, e.time_ms, e.payload)));
+        self->send_now(std::make_shared<const std::string>(api::event_text(e.seq, e.time_ms, e.kind, e.payload)));
         self->last_seq_ = e.seq;
         self->backlog_from_ = e.seq;
       }
@@ -206,7 +207,7 @@ void websocket_session::handle_text(const std::string& text) {
       if (deferred_pongs_.size() < 16) deferred_pongs_.push_back(id);  // a ping flood while resuming is not queued
       return;
     }
-    json pong{{"type", "pong"}, {"seq", last_seq_}};
+    json pong{{"type", "pong"}, {"last_seq", last_seq_}};
     if (!id.is_null()) pong["id"] = id;
     return send_now(std::make_shared<const std::string>(pong.dump()));
   }
@@ -247,7 +248,7 @@ void websocket_session::caught_up() {
     auto pongs = std::move(self->deferred_pongs_);
     self->deferred_pongs_.clear();
     for (const auto& id : pongs) {
-      json pong{{"type", "pong"}, {"seq", self->last_seq_}};
+      json pong{{"type", "pong"}, {"last_seq", self->last_seq_}};
       if (!id.is_null()) pong["id"] = id;
       self->send_now(std::make_shared<const std::string>(pong.dump()));
     }

@@ -60,7 +60,7 @@ void handle(Session& session, std::optional<StepInference>& last, std::string_vi
   const json id = env->id;
   fuzz::check(id.is_null() || id.is_string() || id.is_number_integer(), "envelope id type");
   if (env->type == "ping") {
-    json pong{{"type", "pong"}, {"seq", 0}};
+    json pong{{"type", "pong"}, {"last_seq", 0}};
     if (!id.is_null()) pong["id"] = id;
     return send(pong);
   }

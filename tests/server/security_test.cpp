@@ -442,7 +442,7 @@ TEST_F(SecurityTest, ResumeFromZeroStreamsAMuchLongerBacklogThanTheQueue) {
   auto pong = ws.read();
   ASSERT_TRUE(pong);
   EXPECT_EQ(pong->value("type", ""), "pong");
-  EXPECT_EQ(pong->value("seq", std::int64_t{-1}), last);
+  EXPECT_EQ(pong->value("last_seq", std::int64_t{-1}), last);
   // Live after the backlog: a new event arrives next.
   ASSERT_EQ(c.post("/v1/sessions/" + id + "/events", json{{"readings", {{"faucet_1.state", "on"}}}}, tok).status, 200);
   auto f = ws.read();
@@ -623,7 +623,7 @@ TEST(SecurityStorage, ADiskFullIs503WithRetryAfterReadsGoOnAndWritesResume) {
   std::set<std::int64_t> acked;
   auto post = [&](int k) {
     auto r = c.post("/v1/sessions/" + id + "/events", json{{"readings", {{"faucet_1.state", k % 2 ? "on" : "off"}}}}, tok);
-    if (r.status == 200) acked.insert(r.json_body()["seq"].get<std::int64_t>());
+    if (r.status == 200) acked.insert(r.json_body()["events"][0]["seq"].get<std::int64_t>());
     return r;
   };
   for (int k = 0; k < 5; ++k) ASSERT_EQ(post(k).status, 200);

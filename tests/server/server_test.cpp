@@ -154,6 +154,19 @@ TEST_F(ServerTest, KitchenCase11OverRest) {
   http_client c(srv->port());
   std::int64_t expected_seq = 0;
   int questions = 0;
+  json replied = json::array();  // every event object the step replies carried
+  // A step reply carries the step's events: its own seqs, in order, ending at last_seq.
+  auto check_events = [&](const json& reply, const std::string& input) {
+    const json events = reply.value("events", json());
+    ASSERT_TRUE(events.is_array() && !events.empty()) << reply.dump();
+    EXPECT_EQ(events[0]["kind"], input);
+    for (const auto& e : events) {
+      EXPECT_EQ(e["seq"].get<std::int64_t>(), ++expected_seq);
+      replied.push_back(e);
+    }
+    EXPECT_EQ(reply["last_seq"].get<std::int64_t>(), expected_seq);
+    EXPECT_FALSE(reply.contains("seq"));
+  };
   for (const auto& step : case11().steps) {
     auto r = c.post("/v1/sessions/" + id + "/events", {{"readings", readings_of(step.step)}}, alice);
     ASSERT_EQ(r.status, 200) << r.body;
@@ -162,8 +175,9 @@ TEST_F(ServerTest, KitchenCase11OverRest) {
     last = o.inference;
     EXPECT_EQ(body["decision"], api::decision_json(*kitchen(), o.decision));
     EXPECT_EQ(body["belief"], api::belief_json(local, &*last, true));
-    EXPECT_EQ(body["seq"].get<std::int64_t>(), expected_seq + 1);
-    expected_seq = body["last_seq"].get<std::int64_t>();
+    check_events(body, "sensor");
+    EXPECT_EQ(body["events"].back()["kind"], "belief");
+    EXPECT_EQ(body["events"].back()["data"]["decision"], body["decision"]);
     if (o.decision.kind == DecisionKind::ask) {
       ++questions;
       const bool right = o.decision.question->step == step.step;
@@ -176,14 +190,16 @@ TEST_F(ServerTest, KitchenCase11OverRest) {
       EXPECT_EQ(sb["applied"], a.applied);
       EXPECT_EQ(sb["decision"], api::decision_json(*kitchen(), a.decision));
       EXPECT_EQ(sb["belief"], api::belief_json(local, &*last, true));
-      expected_seq = sb["last_seq"].get<std::int64_t>();
+      check_events(sb, "speech");
+      EXPECT_EQ(sb["events"][0]["data"]["answer"], std::string(to_string(a.answer)));
     }
   }
   // GET /belief and /next-instruction answer the last acknowledged state.
   auto b = c.get("/v1/sessions/" + id + "/belief", carol).json_body();
-  EXPECT_EQ(without(b, {"session_id", "seq"}), api::belief_json(local, &*last, true));
+  EXPECT_EQ(b["last_seq"].get<std::int64_t>(), expected_seq);
+  EXPECT_EQ(without(b, {"session_id", "last_seq"}), api::belief_json(local, &*last, true));
   auto n = c.get("/v1/sessions/" + id + "/next-instruction", alice).json_body();
-  EXPECT_EQ(without(n, {"session_id", "seq"}), api::next_instruction_json(local));
+  EXPECT_EQ(without(n, {"session_id", "last_seq"}), api::next_instruction_json(local));
   // The history holds every input and output, in order, numbered 1..N.
   auto h = history(id);
   ASSERT_EQ(static_cast<std::int64_t>(h.size()), expected_seq);
@@ -198,6 +214,8 @@ TEST_F(ServerTest, KitchenCase11OverRest) {
   EXPECT_EQ(sensors, case11().steps.size());
   EXPECT_GE(qs, static_cast<std::size_t>(questions));
   EXPECT_GE(beliefs, sensors);
+  // One shape: the events of the step replies are the history items, member for member.
+  EXPECT_EQ(replied, h);
   // Ending it: the history stays; inputs are refused with 409 and nothing is written.
   auto e = c.request("DELETE", "/v1/sessions/" + id, "", alice);
   ASSERT_EQ(e.status, 200) << e.body;
@@ -224,28 +242,28 @@ TEST_F(ServerTest, KitchenCase11OverWebSocket) {
   auto expect_frames = [&](int client_id, const std::string& input, const Decision& d, const json& belief) {
     auto ack = ws.read();
     ASSERT_TRUE(ack) << "no ack";
-    EXPECT_EQ((*ack)["type"], "ack");
-    EXPECT_EQ((*ack)["input"], input);
+    EXPECT_EQ((*ack)["kind"], input);
+    EXPECT_FALSE(ack->contains("type")) << ack->dump();
     EXPECT_EQ((*ack)["id"], client_id);
     EXPECT_EQ((*ack)["seq"].get<std::int64_t>(), ++seq);
+    EXPECT_EQ((*ack)["data"]["source"], "ws");
     if (d.question || d.instruction) {
       auto f = ws.read();
       ASSERT_TRUE(f);
-      EXPECT_EQ((*f)["type"], d.question ? "question" : "instruction");
+      EXPECT_EQ((*f)["kind"], d.question ? "question" : "instruction");
       EXPECT_EQ((*f)["seq"].get<std::int64_t>(), ++seq);
       if (d.question) {
-        EXPECT_EQ((*f)["text"], d.question->text);
+        EXPECT_EQ((*f)["data"]["text"], d.question->text);
       }
     }
     if (!belief.is_null()) {
       auto f = ws.read();
       ASSERT_TRUE(f);
-      EXPECT_EQ((*f)["type"], "belief");
+      EXPECT_EQ((*f)["kind"], "belief");
       EXPECT_EQ((*f)["seq"].get<std::int64_t>(), ++seq);
       EXPECT_EQ((*f)["id"], client_id);
-      EXPECT_EQ((*f)["decision"], api::decision_json(*kitchen(), d));
-      EXPECT_EQ(without(*f, {"type", "seq", "time", "id", "decision", "step_completed", "closed_unanswered"}),
-                without(belief, {"world"}));
+      EXPECT_EQ((*f)["data"]["decision"], api::decision_json(*kitchen(), d));
+      EXPECT_EQ(without((*f)["data"], {"decision", "step_completed", "closed_unanswered"}), without(belief, {"world"}));
     }
   };
   for (const auto& step : case11().steps) {
@@ -265,7 +283,8 @@ TEST_F(ServerTest, KitchenCase11OverWebSocket) {
   ASSERT_TRUE(pong);
   EXPECT_EQ((*pong)["type"], "pong");
   EXPECT_EQ((*pong)["id"], "p1");
-  EXPECT_EQ((*pong)["seq"].get<std::int64_t>(), seq);
+  EXPECT_EQ((*pong)["last_seq"].get<std::int64_t>(), seq);
+  EXPECT_FALSE(pong->contains("seq"));
   EXPECT_EQ(last_seq(id), seq);
   ws.close();
 }
@@ -285,7 +304,7 @@ TEST_F(ServerTest, ResumeAfterADroppedConnectionReplaysWhatWasMissed) {
         ASSERT_TRUE(f);
         seen.push_back(*f);
         seen_seq = (*f)["seq"].get<std::int64_t>();
-        if ((*f)["type"] == "belief") break;
+        if ((*f)["kind"] == "belief") break;
       }
     }
     ws.drop();  // no close frame: the connection just dies
@@ -307,7 +326,7 @@ TEST_F(ServerTest, ResumeAfterADroppedConnectionReplaysWhatWasMissed) {
     auto f = ws.read();
     ASSERT_TRUE(f) << "missing seq " << s;
     EXPECT_EQ((*f)["seq"].get<std::int64_t>(), s);
-    EXPECT_EQ((*f)["type"], std::string(api::frame_type(h[static_cast<std::size_t>(s - 1)]["kind"].get<std::string>())));
+    EXPECT_EQ(*f, h[static_cast<std::size_t>(s - 1)]);  // one shape: the frame is the history item
   }
   ws.send({{"type", "sensor"}, {"id", "live"}, {"readings", readings_of(steps[6].step)}});
   auto f = ws.read();
@@ -597,7 +616,7 @@ TEST(ServerDurability, SigkillMidLoadLosesNothingAcknowledged) {
           if (r.status != 200) break;
           auto j = r.json_body();
           std::lock_guard lock(mutex);
-          acked[static_cast<std::size_t>(s)][j["seq"].get<std::int64_t>()] = j;
+          acked[static_cast<std::size_t>(s)][j["events"][0]["seq"].get<std::int64_t>()] = j;
           ++total;
         }
       } catch (...) {
@@ -629,7 +648,8 @@ TEST(ServerDurability, SigkillMidLoadLosesNothingAcknowledged) {
       EXPECT_EQ(by_seq[seq]["kind"], "sensor");
       const auto last = reply["last_seq"].get<std::int64_t>();
       ASSERT_TRUE(by_seq.count(last));
-      EXPECT_EQ(without(by_seq[last]["payload"], {"decision", "step_completed", "closed_unanswered", "id"}),
+      EXPECT_EQ(by_seq[last], reply["events"].back());
+      EXPECT_EQ(without(by_seq[last]["data"], {"decision", "step_completed", "closed_unanswered"}),
                 without(reply["belief"], {"world"}));
     }
     // The restored session answers exactly the belief of its last durable step.
@@ -637,21 +657,21 @@ TEST(ServerDurability, SigkillMidLoadLosesNothingAcknowledged) {
     ASSERT_FALSE(events.empty());
     const json last_belief = [&] {
       for (auto it = events.rbegin(); it != events.rend(); ++it)
-        if ((*it)["kind"] == "belief") return (*it)["payload"];
+        if ((*it)["kind"] == "belief") return (*it)["data"];
       return json();
     }();
-    EXPECT_EQ(without(b, {"session_id", "seq", "world"}),
-              without(last_belief, {"decision", "step_completed", "closed_unanswered", "id"}));
+    EXPECT_EQ(without(b, {"session_id", "last_seq", "world"}),
+              without(last_belief, {"decision", "step_completed", "closed_unanswered"}));
     if (!acked[static_cast<std::size_t>(s)].empty()) {
       const auto& newest = acked[static_cast<std::size_t>(s)].rbegin()->second;
-      if (newest["last_seq"] == b["seq"]) {
-        EXPECT_EQ(without(b, {"session_id", "seq"}), newest["belief"]);
+      if (newest["last_seq"] == b["last_seq"]) {
+        EXPECT_EQ(without(b, {"session_id", "last_seq"}), newest["belief"]);
       }
     }
     // And it goes on where it stopped.
     auto r = c.post("/v1/sessions/" + id + "/events", {{"readings", readings_of(steps[0].step)}}, admin);
     ASSERT_EQ(r.status, 200) << r.body;
-    EXPECT_EQ(r.json_body()["seq"].get<std::int64_t>(), events.back()["seq"].get<std::int64_t>() + 1);
+    EXPECT_EQ(r.json_body()["events"][0]["seq"].get<std::int64_t>(), events.back()["seq"].get<std::int64_t>() + 1);
   }
   EXPECT_EQ(srv.log().find("differs from the logged one"), std::string::npos);
   EXPECT_EQ(srv.terminate(), 0);

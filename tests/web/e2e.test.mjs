@@ -99,11 +99,11 @@ test('the person answers a question and sees the instruction', async () => {
   // The answer went over the WebSocket as speech text "no"; the instruction shown is the logged one.
   const h = await history(id);
   const speech = h.find((e) => e.kind === 'speech');
-  assert.equal(speech.payload.text, 'no');
-  assert.equal(speech.payload.source, 'ws');
-  assert.equal(speech.payload.answer, 'no');
+  assert.equal(speech.data.text, 'no');
+  assert.equal(speech.data.source, 'ws');
+  assert.equal(speech.data.answer, 'no');
   const logged = h.filter((e) => e.kind === 'instruction').pop();
-  assert.equal(logged.payload.text, instruction);
+  assert.equal(logged.data.text, instruction);
 
   // Keyboard only: the next question, answered with Tab + Enter.
   const r2 = await event(id, { 'hand_1.soapy': 'yes' });
@@ -112,7 +112,7 @@ test('the person answers a question and sees the instruction', async () => {
     for (let i = 0; i < 12 && (await page.evaluate(() => document.activeElement?.id)) !== 'yes'; i++) await page.keyboard.press('Tab');
     assert.equal(await page.evaluate(() => document.activeElement?.id), 'yes');
     await page.keyboard.press('Enter');
-    await until('the yes answer in the log', async () => (await history(id)).some((e) => e.kind === 'speech' && e.payload.text === 'yes'));
+    await until('the yes answer in the log', async () => (await history(id)).some((e) => e.kind === 'speech' && e.data.text === 'yes'));
     await until('the question to go', async () => (await visibleQuestion(page)) === null);
   }
   await ctx.close();
@@ -140,7 +140,7 @@ test("the caregiver sees the goal bars change after a sensor event", async () =>
   const second = await values();
   await event(id, { 'hand_1.soapy': 'no', 'hand_1.dirty': 'no', 'hand_1.dry': 'no' });
   await until('the bars to change after the third event', async () => (await values()) !== second);
-  const b = (await history(id)).filter((e) => e.kind === 'belief').pop().payload;
+  const b = (await history(id)).filter((e) => e.kind === 'belief').pop().data;
   // The bars are the logged belief's goal distribution, in percent, most likely first.
   assert.deepEqual(JSON.parse(await values()), b.goals.map((g) => Math.round(g.probability * 1000) / 10));
   assert.deepEqual(JSON.parse(await page.locator('#goal-chart').getAttribute('data-labels')), b.goals.map((g) => g.text));
@@ -198,10 +198,10 @@ test('the simulator plays a scenario with a wrong step into a new session', asyn
   const h = await history(id);
   const beliefs = h.filter((e) => e.kind === 'belief');
   // One point per time step (a belief after an answer updates its step's point).
-  const steps = new Set(beliefs.map((e) => e.payload.step)).size;
+  const steps = new Set(beliefs.map((e) => e.data.step)).size;
   await until('every step charted', async () => Number(await page.locator('#entropy-chart').getAttribute('data-points')) === steps);
   assert.equal(h.filter((e) => e.kind === 'sensor').length, 8, 'case 7 has 8 steps, all seen at reliability 1');
-  const suspected = beliefs.some((e) => e.payload.current_step?.wrong_step_suspected);
+  const suspected = beliefs.some((e) => e.data.current_step?.wrong_step_suspected);
   if (suspected) assert.ok(await page.locator('#timeline li.is-wrong').count() >= 1);
   await page.screenshot({ path: join(shots, '05-caregiver-simulator.png'), fullPage: true });
   await ctx.close();
@@ -220,7 +220,7 @@ test('the wrong-step warning is clear', async () => {
   await page.goto(srv.url('/caregiver.html#token=' + encodeURIComponent(care) + '&session=' + id));
   await page.locator('#detail-body:not([hidden])').waitFor();
   const suspected = r.belief?.current_step?.wrong_step_suspected ??
-    (await history(id)).filter((e) => e.kind === 'belief').pop().payload.current_step.wrong_step_suspected;
+    (await history(id)).filter((e) => e.kind === 'belief').pop().data.current_step.wrong_step_suspected;
   if (suspected) {
     await page.locator('#warning:not([hidden])').waitFor();
     assert.match(await page.locator('#warning').textContent(), /Wrong step suspected/);
@@ -288,7 +288,7 @@ test('the person page reconnects after the server restarts', async () => {
   await until('question 1 again', async () => (await visibleQuestion(page))?.text === q1.decision.question.text);
   // Answer it from the page: the restarted server takes it.
   await page.locator('#yes').click();
-  await until('the yes in the log', async () => (await history(id)).some((e) => e.kind === 'speech' && e.payload.text === 'yes'));
+  await until('the yes in the log', async () => (await history(id)).some((e) => e.kind === 'speech' && e.data.text === 'yes'));
   const q2 = await event(id, { 'hand_1.soapy': 'yes' });
   if (q2.decision.kind === 'ask') {
     const q2seq = (await history(id)).filter((e) => e.kind === 'question').pop().seq;

@@ -7,7 +7,7 @@ import { newSessionModel, applyItem, applyAll, describe, goalSummary } from '../
 
 const belief = (seq, extra = {}) => ({
   seq, time: 1000 + seq, kind: 'belief',
-  payload: {
+  data: {
     step: 1, entropy: 1.2,
     goals: [{ goal: 'wash_hand', text: 'wash your hands', probability: 0.7 }, { goal: 'make_tea', text: 'make tea', probability: 0.3 }],
     current_step: { candidates: [{ step: 'turn_on_faucet_1', text: 'turn on the faucet', probability: 0.9 }], other_happen: 0.1, wrong_step_suspected: false },
@@ -16,10 +16,10 @@ const belief = (seq, extra = {}) => ({
     ...extra,
   },
 });
-const sensor = (seq) => ({ seq, time: 1000 + seq, kind: 'sensor', payload: { readings: { 'faucet_1.state': 'on' }, source: 'http' } });
-const question = (seq, step = 'turn_on_faucet_1') => ({ seq, time: 1000 + seq, kind: 'question', payload: { step, text: 'Did you just turn on the faucet?' } });
-const speech = (seq, answer) => ({ seq, time: 1000 + seq, kind: 'speech', payload: { text: answer, answer, applied: true } });
-const instruction = (seq) => ({ seq, time: 1000 + seq, kind: 'instruction', payload: { step: 'use_soap', text: 'Please use the soap.', probability: 0.6 } });
+const sensor = (seq) => ({ seq, time: 1000 + seq, kind: 'sensor', data: { readings: { 'faucet_1.state': 'on' }, source: 'http' } });
+const question = (seq, step = 'turn_on_faucet_1') => ({ seq, time: 1000 + seq, kind: 'question', data: { step, text: 'Did you just turn on the faucet?' } });
+const speech = (seq, answer) => ({ seq, time: 1000 + seq, kind: 'speech', data: { text: answer, answer, applied: true } });
+const instruction = (seq) => ({ seq, time: 1000 + seq, kind: 'instruction', data: { step: 'use_soap', text: 'Please use the soap.', probability: 0.6 } });
 
 test('a question is current until an answer arrives', () => {
   const m = newSessionModel();
@@ -73,7 +73,7 @@ test('replayed items after a resume are ignored', () => {
 
 test('an end item ends the session', () => {
   const m = newSessionModel();
-  applyAll(m, [sensor(1), question(2), { seq: 3, time: 0, kind: 'end', payload: { source: 'http' } }]);
+  applyAll(m, [sensor(1), question(2), { seq: 3, time: 0, kind: 'end', data: { source: 'http' } }]);
   assert.equal(m.ended, true);
   assert.equal(m.question, null);
 });

@@ -130,10 +130,10 @@ const happy = {
     assert.equal(page1.json.events.length, 2);
     const page2 = await srv.api('GET', `/v1/sessions/${open}/history?after=${page1.json.next_after}&limit=1000`, care);
     assert.equal(page2.json.events[0].seq, page1.json.next_after + 1);
-    // Every history item's payload is the documented one for its kind.
-    const byKind = { sensor: 'SensorLogged', speech: 'SpeechLogged', question: 'Question', instruction: 'Instruction', belief: 'BeliefLogged', end: 'EndLogged' };
+    // Every history item is the documented event object of its kind, its data included.
+    const byKind = { sensor: 'SensorEventLogged', speech: 'SpeechEventLogged', question: 'QuestionEventLogged', instruction: 'InstructionEventLogged', belief: 'BeliefEventLogged', end: 'EndEventLogged' };
     for (const e of [...page1.json.events, ...page2.json.events]) {
-      const errs = validate({ $ref: '#/components/schemas/' + byKind[e.kind] }, e.payload, `/${e.kind}`, { strict: true });
+      const errs = validate({ $ref: '#/components/schemas/' + byKind[e.kind] }, e, `/${e.kind}`, { strict: true });
       assert.deepEqual(errs, [], JSON.stringify(e).slice(0, 300));
     }
     return page2;
@@ -301,7 +301,7 @@ test('documented errors: 400, 403, 404, 409, 413, 422, 426 with the documented c
   }
   // A refused request changed nothing.
   const h = await srv.api('GET', `/v1/sessions/${open}/history?limit=1000`, admin);
-  assert.ok(h.json.events.every((e) => !(e.kind === 'sensor' && e.payload.readings['faucet_1.state'] === 'off')));
+  assert.ok(h.json.events.every((e) => !(e.kind === 'sensor' && e.data.readings['faucet_1.state'] === 'off')));
   // The invalid domain names every problem with its pointer.
   const bad = await srv.api('PUT', '/v1/domains/broken', admin, { format: 'd4gr-domain', version: 1, name: 'broken', objects: [], steps: [], methods: [{ name: 'g', text: 'g', goal: true, start_steps: ['nope'], branches: [{ subtasks: [{ task: 'nope' }] }] }] });
   assert.ok(Array.isArray(bad.json.errors) && bad.json.errors.length >= 1 && bad.json.errors.every((e) => e.field.startsWith('/')), bad.text);
@@ -342,10 +342,13 @@ test('429: too many events for one session, with Retry-After', async () => {
 
 test('WebSocket: handshake, resume with after, every message as documented', async () => {
   const ws = spec['x-websocket'];
-  const schemaOf = (m) => ws.server_to_client[m.type];
+  // A frame with `kind` is an event (the history item's shape); one with `type` a control message.
+  const what = (m) => ('kind' in m ? 'event' : m.type);
+  const schemaOf = (m) => ws.server_to_client[what(m)];
   const checkFrame = (m) => {
-    assert.ok(schemaOf(m), `documented message type ${m.type}`);
-    const errs = validate(schemaOf(m), m, `/${m.type}`, { strict: true });
+    assert.ok(!('kind' in m && 'type' in m), `a frame is an event or a control message: ${JSON.stringify(m).slice(0, 120)}`);
+    assert.ok(schemaOf(m), `documented message ${what(m)}`);
+    const errs = validate(schemaOf(m), m, `/${what(m)}`, { strict: true });
     assert.deepEqual(errs, [], JSON.stringify(m).slice(0, 300));
   };
   const id = (await srv.api('POST', '/v1/sessions', device, { domain: 'kitchen', policy: 'always_ask', seed: 4 })).json.id;
@@ -358,14 +361,16 @@ test('WebSocket: handshake, resume with after, every message as documented', asy
   // Replay: the logged frames after 0, in order.
   const replay = [await a.ws.next(), await a.ws.next(), await a.ws.next()];
   assert.deepEqual(replay.map((f) => f.seq), [1, 2, 3]);
-  assert.deepEqual(replay.map((f) => f.type), ['ack', 'question', 'belief']);
-  assert.equal(replay[0].input, 'sensor');
+  assert.deepEqual(replay.map((f) => f.kind), ['sensor', 'question', 'belief']);
   replay.forEach(checkFrame);
+  // One shape: the replayed frames are the history items.
+  const hist = await srv.api('GET', `/v1/sessions/${id}/history?limit=3`, device);
+  assert.deepEqual(replay, hist.json.events);
 
   a.ws.send({ type: 'ping', id: 'p1' });
   const pong = await a.ws.until((m) => m.type === 'pong');
   assert.equal(pong.id, 'p1');
-  assert.equal(pong.seq, 3);
+  assert.equal(pong.last_seq, 3);
   checkFrame(pong);
 
   // A caregiver watches read-only, resuming after seq 2 (access_token in the query).
@@ -381,18 +386,18 @@ test('WebSocket: handshake, resume with after, every message as documented', asy
     const m = await a.ws.next();
     checkFrame(m);
     seen.push(m);
-    if (m.type === 'belief') break;
+    if (m.kind === 'belief') break;
   }
-  assert.equal(seen[0].type, 'ack');
-  assert.equal(seen[0].input, 'speech');
+  assert.equal(seen[0].kind, 'speech');
   assert.equal(seen[0].id, 7);
-  assert.equal(seen[0].answer, 'no');
+  assert.equal(seen[0].data.answer, 'no');
+  assert.equal(seen.at(-1).id, 7, 'every event of the input carries its id');
   const cSeen = [];
   while (cSeen.length < seen.length) cSeen.push(await c.ws.next());
   assert.deepEqual(cSeen.map((m) => m.seq), seen.map((m) => m.seq));
 
   a.ws.send({ type: 'sensor', readings: { 'hand_1.soapy': 'yes' }, id: 's1' });
-  const ack = await a.ws.until((m) => m.type === 'ack' && m.input === 'sensor');
+  const ack = await a.ws.until((m) => m.kind === 'sensor');
   assert.equal(ack.id, 's1');
   checkFrame(ack);
 
@@ -413,7 +418,7 @@ test('WebSocket: handshake, resume with after, every message as documented', asy
 
   // Ending the session: the end ack, then close 1000 for every watcher.
   await srv.api('DELETE', `/v1/sessions/${id}`, device);
-  const end = await a.ws.until((m) => m.type === 'ack' && m.input === 'end');
+  const end = await a.ws.until((m) => m.kind === 'end');
   checkFrame(end);
   assert.equal((await a.ws.waitClose()).code, 1000);
   assert.equal((await c.ws.waitClose()).code, 1000);

@@ -8,7 +8,7 @@
 // never disagree.
 
 import { Api, ApiError, sessionList, sessionId, isOpen, takeTokenFromLink, loadToken, saveToken } from './api.js';
-import { SessionStream, normalizeFrame } from './stream.js';
+import { SessionStream, isEvent } from './stream.js';
 import { newSessionModel, applyItem, applyAll, describe, pct, expectedNext, goalsOf, finishedOf, goalSummary } from './session-model.js';
 import { indexDomain, renderTaskTree, stepText } from './tasktree.js';
 import { goalChart, entropyChart } from './charts.js';
@@ -235,8 +235,8 @@ function watch(id, api) {
   stream.addEventListener('status', (e) => { setConn(e.detail); });
   stream.addEventListener('frame', (e) => {
     const f = e.detail;
-    if (f.type === 'pong' || f.type === 'error') return;
-    if (applyItem(state.model, normalizeFrame(f))) queueRender();
+    if (!isEvent(f)) return;  // pong, error
+    if (applyItem(state.model, f)) queueRender();
     if (state.model.ended) {
       stopWatching();
       refreshList().catch(() => {});

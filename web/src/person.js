@@ -8,7 +8,7 @@
 // shows no question: what was asked may have been closed meanwhile.
 
 import { Api, ApiError, sessionList, sessionId, isOpen, takeTokenFromLink, loadToken, saveToken } from './api.js';
-import { SessionStream, normalizeFrame } from './stream.js';
+import { SessionStream, isEvent } from './stream.js';
 import { newSessionModel, applyItem } from './session-model.js';
 
 const TOKEN_KEY = 'd4gr.device_token';
@@ -190,7 +190,8 @@ function onFrame(frame) {
     }
     return;
   }
-  const item = normalizeFrame(frame);
+  if (!isEvent(frame)) return;
+  const item = frame;  // an event object, the same shape as a history item
   if (!applyItem(state.model, item)) return;
   // Any later input (a sensor event or an answer, ours or another device's)
   // settles a pending tap.

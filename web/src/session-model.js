@@ -1,6 +1,7 @@
 // session-model.js — what a page knows about one session, folded from its
-// ordered log ({seq, time, kind, payload} items from the history endpoint or
-// the WebSocket). Pure: no DOM, no network; tests/web/model.test.mjs runs it
+// ordered log: event objects {seq, time, kind, id?, data}, the one shape the
+// server emits them in (history items, WebSocket frames, the `events` of a
+// step reply; docs/server.md "Events"). Pure: no DOM, no network; tests/web/model.test.mjs runs it
 // under Node.
 //
 // The rules the pages rely on (docs/server.md, spec/product.md):
@@ -18,7 +19,7 @@ export function newSessionModel() {
     question: null,       // {step, text, seq} when one is open
     lastAnswer: null,     // {text, answer, seq, question} for the most recent speech
     instruction: null,    // {step, text, probability, seq} when current
-    belief: null,         // the latest belief payload
+    belief: null,         // the latest belief event's data
     beliefSeq: 0,
     series: [],           // [{seq, step, entropy, top, topGoal}] one per belief
     steps: new Map(),     // step name -> {state: 'likely'|'confirmed'|'wrong'|'denied', seq}
@@ -55,8 +56,8 @@ function topCandidate(belief) {
   return Array.isArray(c) && c.length > 0 ? c[0] : null;
 }
 
-function answerOf(payload) {
-  const a = payload.answer ?? payload.classification ?? payload.understood ?? payload.result;
+function answerOf(data) {
+  const a = data.answer ?? data.classification ?? data.understood ?? data.result;
   if (typeof a === 'string') return a;
   if (a && typeof a.answer === 'string') return a.answer;
   return null;
@@ -68,7 +69,7 @@ export function applyItem(m, item) {
     if (item.seq <= m.lastSeq) return false;
     m.lastSeq = item.seq;
   }
-  const p = item.payload && typeof item.payload === 'object' ? item.payload : {};
+  const p = item.data && typeof item.data === 'object' ? item.data : {};
   m.items.push(item);
   switch (item.kind) {
     case 'sensor':
@@ -169,7 +170,7 @@ export function expectedNext(m, k = 2) {
 
 // One line of the dialogue timeline for an item.
 export function describe(item, sensorText = (id) => id) {
-  const p = item.payload && typeof item.payload === 'object' ? item.payload : {};
+  const p = item.data && typeof item.data === 'object' ? item.data : {};
   switch (item.kind) {
     case 'sensor': {
       const r = p.readings && typeof p.readings === 'object' ? p.readings : {};

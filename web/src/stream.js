@@ -8,15 +8,14 @@
 // in the Sec-WebSocket-Protocol header as `bearer.<token>` (or, if the server
 // does not select that protocol, as the access_token query parameter).
 //
-// Events: 'frame' (detail: the parsed message), 'status' (detail: 'connecting'
+// Events: 'frame' (detail: the parsed message: an event object, see isEvent,
+// or a control frame {type: 'pong' | 'error'}), 'status' (detail: 'connecting'
 // | 'online' | 'offline' | 'closed'; 'online' means connected AND caught up:
 // every frame logged before the connection opened has been delivered), 'ended' (the session has ended), 'fatal'
 // (detail: the ApiError that makes retrying pointless: the token or the
 // session is gone).
 
 import { wsBase } from './api.js';
-
-const LOGGED = new Set(['ack', 'belief', 'question', 'instruction']);
 
 export class SessionStream extends EventTarget {
   constructor({ sessionId, token, after = 0, base = wsBase(), check = null, auth = 'protocol',
@@ -140,7 +139,7 @@ export class SessionStream extends EventTarget {
         this.setStatus('online');
         return;
       }
-      if (LOGGED.has(frame.type) && typeof frame.seq === 'number') {
+      if (isEvent(frame)) {
         if (frame.seq <= this.lastSeq) return;  // already applied (a resume overlaps)
         this.lastSeq = frame.seq;
       }
@@ -206,11 +205,8 @@ export class SessionStream extends EventTarget {
   }
 }
 
-// A WebSocket frame or a history item, as one shape: {seq, time, kind, payload}.
-// Frames are the payload's members plus {type, seq, time} (and `input` for an
-// ack); history items are {seq, time, kind, payload}.
-export function normalizeFrame(frame) {
-  const { type, seq, time, input, id, ...rest } = frame;
-  const kind = type === 'ack' ? (input || 'ack') : type;
-  return { seq, time, kind, payload: rest, id };
+// True for a logged event ({seq, time, kind, id?, data}: the same object as a
+// history item); false for a control frame ({type: 'pong' | 'error', ...}).
+export function isEvent(frame) {
+  return frame !== null && typeof frame === 'object' && typeof frame.kind === 'string' && typeof frame.seq === 'number';
 }

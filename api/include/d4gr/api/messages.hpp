@@ -2,9 +2,11 @@
 //
 // Requests are parsed here, strictly: every refusal is a Problem naming the
 // offending member by JSON pointer (problem.hpp), so the server can answer
-// without touching any state. Replies and stream frames are serialised here,
-// from engine values, so the HTTP and the WebSocket surfaces say the same
-// thing in the same words. docs/server.md documents every shape.
+// without touching any state. Replies are serialised here, from engine values,
+// so the HTTP and the WebSocket surfaces say the same thing in the same words;
+// logged events (history items, stream frames, the events of a step reply)
+// have one shape, the event object of event_log.hpp. docs/server.md documents
+// every shape.
 //
 // Nothing here does I/O or knows about sockets, storage or threads.
 #pragma once
@@ -142,17 +144,9 @@ struct HistoryItem {
   std::string_view kind;
   std::string_view payload;  // JSON text
 };
-// {session_id, events:[{seq,time,kind,payload}], next_after, has_more}
+// {session_id, events:[event objects (event_log.hpp: {seq,time,kind,id?,data})], next_after, has_more}
 nlohmann::json history_page_json(std::string_view session_id, std::span<const HistoryItem> items, bool has_more);
 
-// The stream message (WebSocket) of one logged event: the payload's members
-// plus {type, seq, time}. Log kinds map to types: sensor/speech/end -> ack
-// (with input = kind), question, instruction, belief.
-nlohmann::json frame_json(std::string_view kind, std::int64_t seq, std::int64_t time_ms, const nlohmann::json& payload);
-std::string_view frame_type(std::string_view kind);
-// The same frame as text, spliced from the payload's JSON text (no re-parse):
-// what the server sends live and on resume.
-std::string frame_text(std::string_view kind, std::int64_t seq, std::int64_t time_ms, std::string_view payload_text);
 // `object_text` (a JSON object) with the members of `extra` (an object) added
 // in front. The members must not already be in `object_text`.
 std::string splice_object(const nlohmann::json& extra, std::string_view object_text);

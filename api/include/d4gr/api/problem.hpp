@@ -97,9 +97,10 @@ struct Problem {
 nlohmann::json problem_json(const Problem& p, std::string_view instance, std::string_view request_id);
 
 // The WebSocket frame: {type:"error", code, status, title, detail, field?,
-// retry_after?, id? (the client's id, echoed), seq (the session's last seq)}.
+// retry_after?, id? (the client's id, echoed), last_seq (the session's last
+// seq, as everywhere: `seq` only ever names an event's own seq)}.
 // Strings are made valid UTF-8 as in problem_json (a string id included).
-nlohmann::json ws_error_json(const Problem& p, const nlohmann::json* client_id, std::int64_t seq);
+nlohmann::json ws_error_json(const Problem& p, const nlohmann::json* client_id, std::int64_t last_seq);
 
 // True when `s` is well-formed UTF-8 (no overlongs, no surrogates, nothing
 // above U+10FFFF): exactly what nlohmann's strict dump() accepts.
