@@ -8,6 +8,7 @@
 #include <chrono>
 #include <set>
 #include <string>
+#include <thread>
 
 #include "d4gr/api/domain_json.hpp"
 #include "d4gr/domain.hpp"
@@ -213,6 +214,57 @@ TEST_F(ReplicaTest, SessionsCreatedOnBothReplicasAreOwnedByTheirCreatorAndListed
   }
   EXPECT_EQ(a_.terminate(), 0);
   EXPECT_EQ(b_.terminate(), 0);
+}
+
+
+TEST_F(ReplicaTest, APostgresRestartLongerThanTheLeaseIs503ThenBothReplicasServeAgain) {
+  ASSERT_TRUE(start(a_, "a")) << a_.log();
+  ASSERT_TRUE(start(b_, "b")) << b_.log();
+  const std::string id = create_on(a_);
+  const std::string events = "/v1/sessions/" + id + "/events";
+  {
+    http_client c(a_.port());
+    ASSERT_EQ(c.post(events, {{"readings", readings_of(0)}}, alice_).status, 200);
+  }
+  const auto before = last_seq_on(a_, id);
+
+  // The database goes away for longer than a lease: writes are refused with a retryable
+  // 503 (never a 500), and nothing is half-written.
+  ASSERT_TRUE(pg->kill_immediately()) << pg->error();
+  {
+    http_client c(a_.port());
+    auto r = c.post(events, {{"readings", readings_of(1)}}, alice_);
+    EXPECT_EQ(r.status, 503) << r.body;
+    EXPECT_FALSE(r.header("retry-after").empty());
+  }
+  EXPECT_TRUE(eventually([&] {
+    http_client c(a_.port());
+    return c.get("/readyz", "").status == 503;
+  }, 5s)) << "a replica that cannot renew its lease is not ready";
+  std::this_thread::sleep_for(2500ms);  // the outage outlasts the 2 s lease
+  ASSERT_TRUE(pg->start_again()) << pg->error();
+
+  // Both come back by themselves; the session is served again (by A, which renews first,
+  // or by B after a takeover — either way through the same request path), and the log
+  // continues from what was acknowledged.
+  http_result r;
+  ASSERT_TRUE(eventually([&] {
+    http_client c(a_.port());
+    r = c.post(events, {{"readings", readings_of(1)}}, alice_);
+    if (r.status == 307) {
+      http_client cb(b_.port());
+      r = cb.post(events, {{"readings", readings_of(1)}}, alice_);
+    }
+    return r.status == 200;
+  }, 20s)) << r.status << " " << r.body << "\n" << a_.log();
+  EXPECT_EQ(last_seq_on(b_, id), before + static_cast<std::int64_t>(r.json_body()["events"].size()));
+  for (auto* s : {&a_, &b_})
+    EXPECT_TRUE(eventually([&] {
+      http_client c(s->port());
+      return c.get("/readyz", "").status == 200;
+    }, 10s));
+  EXPECT_EQ(a_.terminate(), 0) << a_.log();
+  EXPECT_EQ(b_.terminate(), 0) << b_.log();
 }
 
 }  // namespace
