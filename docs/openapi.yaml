@@ -125,9 +125,16 @@ paths:
             application/json:
               schema:
                 type: object
-                required: [status, sessions_open, store, domains]
+                required: [status, phase, replica, sessions_open, store, domains]
                 properties:
                   status: {const: ready}
+                  phase: {type: string, enum: [serving], description: the lifecycle phase (starting, restoring, serving, draining, stopped)}
+                  replica:
+                    type: object
+                    required: [id, may_write]
+                    properties:
+                      id: {type: string, description: this replica's --replica-id}
+                      may_write: {type: boolean, description: its ownership lease is fresh}
                   sessions_open: {type: integer, minimum: 0}
                   domains: {type: integer, minimum: 0}
                   store:
@@ -139,7 +146,7 @@ paths:
                       foreign_keys: {type: [boolean, integer]}
                       writable: {type: boolean, description: the store can make inputs durable}
         '503':
-          description: Restoring sessions after a start (`not_ready`), shutting down (`shutting_down`), or the store cannot write (`storage_unavailable`, with the reason and `Retry-After`).
+          description: Starting or restoring sessions (`not_ready`), shutting down (`shutting_down`), or the store cannot write or this replica cannot renew its ownership lease (`storage_unavailable`, with the reason and `Retry-After`).
           content:
             application/problem+json:
               schema: {$ref: '#/components/schemas/Problem'}
@@ -305,6 +312,7 @@ paths:
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Session'}
+        '307': {$ref: '#/components/responses/OwnerRedirect'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '403': {$ref: '#/components/responses/Forbidden'}
         '404': {$ref: '#/components/responses/NotFound'}
@@ -331,6 +339,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/EventReply'}
         '400': {$ref: '#/components/responses/BadRequest'}
+        '307': {$ref: '#/components/responses/OwnerRedirect'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '403': {$ref: '#/components/responses/Forbidden'}
         '404': {$ref: '#/components/responses/NotFound'}
@@ -360,6 +369,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/SpeechReply'}
         '400': {$ref: '#/components/responses/BadRequest'}
+        '307': {$ref: '#/components/responses/OwnerRedirect'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '403': {$ref: '#/components/responses/Forbidden'}
         '404': {$ref: '#/components/responses/NotFound'}
@@ -390,6 +400,7 @@ paths:
                     properties:
                       session_id: {type: string}
                       last_seq: {type: integer, minimum: 0, description: the session's last seq (the step this belief is of)}
+        '307': {$ref: '#/components/responses/OwnerRedirect'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '404': {$ref: '#/components/responses/NotFound'}
         '405': {$ref: '#/components/responses/MethodNotAllowed'}
@@ -408,6 +419,7 @@ paths:
           content:
             application/json:
               schema: {$ref: '#/components/schemas/NextInstruction'}
+        '307': {$ref: '#/components/responses/OwnerRedirect'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '404': {$ref: '#/components/responses/NotFound'}
         '405': {$ref: '#/components/responses/MethodNotAllowed'}
@@ -451,6 +463,7 @@ paths:
         '101':
           description: Switching protocols; the stream begins. Messages are the `Ws*` schemas.
         '400': {$ref: '#/components/responses/BadRequest'}
+        '307': {$ref: '#/components/responses/OwnerRedirect'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '404': {$ref: '#/components/responses/NotFound'}
         '405': {$ref: '#/components/responses/MethodNotAllowed'}
@@ -585,6 +598,20 @@ components:
       schema: {type: string, maxLength: 64}
 
   responses:
+    OwnerRedirect:
+      description: 'Another live replica owns this session (docs/deploy.md): the same request, there. `Location` is the owner''s `--advertise-url` plus this target; 307 keeps the method and the body. nginx in `deploy/` follows it internally.'
+      headers:
+        Location: {schema: {type: string}}
+        X-D4GR-Owner: {schema: {type: string}, description: the owning replica's id}
+      content:
+        application/json:
+          schema:
+            type: object
+            required: [session_id, owner, location]
+            properties:
+              session_id: {type: string}
+              owner: {type: string}
+              location: {type: string}
     BadRequest:
       description: 'The request cannot be read: `malformed_json`, `json_too_deep`, `invalid_parameter` (a query parameter).'
       content:
