@@ -457,7 +457,8 @@ void rest_api::put_domain(std::shared_ptr<ctx> c, const std::string& name) {
   limits.max_depth = std::max(limits.max_depth, 32);
   auto doc = api::parse_document(c->req.body, limits);
   if (!doc) return c->fail(doc.problem());
-  net::post(s_.workers, [this, c, name, body = std::move(doc.value())]() {
+  // On the blocking pool already (handle): the durable write runs here, off the I/O threads.
+  std::invoke([this, c, name, body = std::move(doc.value())]() {
     bool created = false;
     if (auto p = s_.domains.put(name, body, created)) return c->fail(*p);
     s_.log.info("domain loaded", {{"domain", name}, {"created", created}, {"request_id", c->req.request_id}});
@@ -487,7 +488,7 @@ void rest_api::create_session(std::shared_ptr<ctx> c) {
     user = *req->user_id;
   }
   if (!s_.session_ctx.accepting.load()) return c->fail({errc::shutting_down, "the server is shutting down"});
-  net::post(s_.workers, [this, c, request = std::move(req.value()), user]() {
+  std::invoke([this, c, request = std::move(req.value()), user]() {
     auto rec = s_.sessions.create(request, user);
     if (!rec) return c->fail(rec.problem());
     s_.log.info("session created", {{"session_id", rec->id}, {"domain", rec->domain}, {"policy", rec->policy},
@@ -650,7 +651,7 @@ void rest_api::create_token(std::shared_ptr<ctx> c) {
   if (!scope) return c->fail({errc::internal, "unknown token scope"});
   std::vector<std::string> users = request->user_ids;
   std::string label = request->label;
-  net::post(s_.workers, [this, c, scope = *scope, users, label]() {
+  std::invoke([this, c, scope = *scope, users, label]() {
     storage::Status st;
     auto t = server::create_token(s_.store, scope, users, label, st);
     if (!t) return c->fail(problem_of(st, "the token"));
