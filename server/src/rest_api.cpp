@@ -239,7 +239,7 @@ void rest_api::add_cors(const std::string& origin, http_response& r) const {
   if (!origin_allowed(origin)) return;
   r.headers.emplace_back("Access-Control-Allow-Origin", origin);
   r.headers.emplace_back("Vary", "Origin");
-  r.headers.emplace_back("Access-Control-Expose-Headers", "Location, Retry-After, X-Request-Id, ETag");
+  r.headers.emplace_back("Access-Control-Expose-Headers", "Location, Retry-After, X-Request-Id, ETag, X-D4GR-Replica, X-D4GR-Owner");
 }
 
 namespace {

@@ -147,6 +147,9 @@ class server_root {
     const std::string host = cfg_.bind == "0.0.0.0" || cfg_.bind == "::" ? std::string("127.0.0.1") : cfg_.bind;
     const std::string address =
         !cfg_.advertise_url.empty() ? cfg_.advertise_url : "http://" + host + ":" + std::to_string(listener_->port());
+    if (cfg_.advertise_url.empty() && host != cfg_.bind && storage::is_postgres_url(cfg_.db))
+      log_.warn("bound to every address without --advertise-url: other replicas are sent to 127.0.0.1",
+                {{"advertise_url", address}});
     if (auto err = replica_->start(address, [s = &*sessions_](bool superseded) { s->reconcile(superseded); })) {
       log_.error("cannot join the replicas", {{"error", *err}});
       return false;
