@@ -39,6 +39,44 @@ SessionRecord read_session(const PgResult& r, int row) {
 // The database's clock in milliseconds since the Unix epoch: leases are compared on it.
 #define D4GR_PG_NOW_MS "(extract(epoch from clock_timestamp()) * 1000)::bigint"
 
+// An element of a PostgreSQL array literal, double-quoted so that any text survives:
+// inside the quotes only a backslash and a double quote need escaping.
+void append_array_element(std::string& out, std::string_view text) {
+  out.push_back('"');
+  for (char ch : text) {
+    if (ch == '\\' || ch == '"') out.push_back('\\');
+    out.push_back(ch);
+  }
+  out.push_back('"');
+}
+
+// The append of one request in one statement (see apply_in_savepoint). `s` locks the
+// session row (a takeover's UPDATE needs the same lock: the fence); `ok` holds when the
+// session is open, at the expected last_seq and, when fenced, owned by $3; only then
+// are the events inserted and the row updated. The result row reports what `s` saw and
+// how many events went in. $1 session, $2 expected last_seq, $3 owner or NULL, $4..$7
+// the events' columns as arrays, $8 the new last_seq, $9 ended_at_ms or NULL.
+const std::string append_sql = R"sql(
+WITH s AS (
+  SELECT status, last_seq, owner_id FROM sessions WHERE id = $1 FOR UPDATE
+), ok AS (
+  SELECT 1 FROM s WHERE status = 'open' AND last_seq = $2 AND ($3::text IS NULL OR owner_id = $3::text)
+), ins AS (
+  INSERT INTO events (session_id, seq, time_ms, kind, payload)
+  SELECT $1, e.seq, e.time_ms, e.kind, e.payload
+  FROM unnest($4::bigint[], $5::bigint[], $6::text[], $7::text[]) AS e(seq, time_ms, kind, payload)
+  WHERE EXISTS (SELECT 1 FROM ok)
+  RETURNING 1
+), upd AS (
+  UPDATE sessions SET last_seq = $8,
+         status = CASE WHEN $9::bigint IS NULL THEN status ELSE 'ended' END,
+         ended_at_ms = coalesce($9::bigint, ended_at_ms)
+  WHERE id = $1 AND EXISTS (SELECT 1 FROM ok)
+  RETURNING 1
+)
+SELECT s.status, s.last_seq, s.owner_id, (SELECT count(*) FROM ins) FROM s
+)sql";
+
 ReplicaRecord read_replica(const PgResult& r, int row) {
   ReplicaRecord x;
   x.id = r.text(row, 0);
@@ -148,18 +186,73 @@ class PgWriteConnection final : public WriteConnection {
     }
   }
 
+  // One round trip per request: the checks, the inserts and the session update are one
+  // statement that changes nothing unless every check passes, so a refused request needs
+  // no savepoint and leaves the group's transaction healthy. A statement that fails
+  // anyway (a seq already in the log: only a bypassed writer could cause it) aborts the
+  // transaction; the writer then retries the group one request at a time.
   Status apply_in_savepoint(const AppendRequest& request) override {
+    if (request.events.empty()) return apply_in_real_savepoint(request);
+    std::string seqs = "{", times = "{", kinds = "{", payloads = "{";
+    for (std::size_t i = 0; i < request.events.size(); ++i) {
+      const EventRecord& e = request.events[i];
+      const char* sep = i == 0 ? "" : ",";
+      seqs.append(sep).append(std::to_string(e.seq));
+      times.append(sep).append(std::to_string(e.time_ms));
+      kinds.append(sep);
+      append_array_element(kinds, e.kind);
+      payloads.append(sep);
+      append_array_element(payloads, e.payload);
+    }
+    seqs += "}";
+    times += "}";
+    kinds += "}";
+    payloads += "}";
+    PgParams params;
+    params.text(request.session_id)
+        .int64(request.events.front().seq - 1)
+        .optional_text(request.owner_id)
+        .text(seqs)
+        .text(times)
+        .text(kinds)
+        .text(payloads)
+        .int64(request.events.back().seq)
+        .optional_int64(request.end_at_ms);
+    PgResult r = [&] {
+      try {
+        return db_.query(append_sql, params);
+      } catch (const StorageError& error) {
+        if (error.sqlstate() == "23505")
+          throw StorageError::postgres(errc::bad_sequence, "23505",
+                                       "session '" + request.session_id + "': a seq of this request is already in the log (" +
+                                           error.what() + ")");
+        throw;
+      }
+    }();
+    if (r.rows() == 0) return {errc::not_found, "unknown session '" + request.session_id + "'"};
+    if (r.text(0, 0) != "open") return {errc::session_ended, "session '" + request.session_id + "' is ended"};
+    if (request.owner_id && r.optional_text(0, 2) != request.owner_id)
+      return {errc::not_owner, "session '" + request.session_id + "' is not owned by replica '" + *request.owner_id + "'"};
+    if (r.int64(0, 1) != request.events.front().seq - 1)
+      return {errc::bad_sequence, "session '" + request.session_id + "': expected seq " +
+                                      std::to_string(r.int64(0, 1) + 1) + ", got " +
+                                      std::to_string(request.events.front().seq)};
+    if (r.int64(0, 3) != static_cast<std::int64_t>(request.events.size()))
+      throw StorageError::postgres(errc::io_error, "", "append of session '" + request.session_id + "' inserted " +
+                                                           std::to_string(r.int64(0, 3)) + " of " +
+                                                           std::to_string(request.events.size()) + " events");
+    return {};
+  }
+
+  // A request with no events (only end_at_ms): rare, the old way in a savepoint.
+  Status apply_in_real_savepoint(const AppendRequest& request) {
     db_.exec("SAVEPOINT append_request");
     Status status;
     try {
       status = apply(request);
     } catch (const StorageError& error) {
       if (!db_.connected()) throw;  // the transaction went with the connection
-      status = error.sqlstate() == "23505"
-                   ? Status{errc::bad_sequence, "session '" + request.session_id +
-                                                    "': a seq of this request is already in the "
-                                                    "log (" + error.what() + ")"}
-                   : error.to_write_status();
+      status = error.to_write_status();
     }
     if (status.ok()) {
       db_.exec("RELEASE SAVEPOINT append_request");

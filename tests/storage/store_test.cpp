@@ -471,5 +471,30 @@ TEST(PostgreSQLStore, BackupIsNotSupportedAndCheckpointIsANoOp) {
   EXPECT_TRUE(store.get_session("s1").has_value());
 }
 
+
+// The PostgreSQL writer sends a request's events as array literals: every byte of a kind
+// or payload must come back exactly, whatever quoting it holds.
+TEST_P(StoreTest, PayloadsAndKindsKeepEveryByteThroughAppend) {
+  ASSERT_TRUE(store_.create_session(make_session("s1", "u1", 1)).ok());
+  const std::vector<std::string> payloads = {
+      R"({"text":"say \"yes\", then \\ and {braces}, [1,2]"})",
+      "{\"nl\":\"a\\nb\",\"tab\":\"\t\",\"raw\":\"line\nbreak\"}",
+      "{\"u\":\"caf\xc3\xa9 \xe2\x98\x95\"}",
+      R"(\"})",
+      "NULL",
+      "",
+      "{\"comma,\":\"}\",\"quote\":\"\\\"\"}",
+  };
+  AppendRequest request;
+  request.session_id = "s1";
+  for (std::size_t i = 0; i < payloads.size(); ++i)
+    request.events.push_back({static_cast<std::int64_t>(i) + 1, 10, i % 2 ? "kind \"x\"" : "k,{}\\", payloads[i]});
+  ASSERT_TRUE(store_.append_sync(request).ok());
+  const auto back = store_.all_events("s1");
+  ASSERT_EQ(back.size(), payloads.size());
+  for (std::size_t i = 0; i < payloads.size(); ++i) EXPECT_EQ(back[i], request.events[i]) << i;
+  EXPECT_EQ(store_.get_session("s1")->last_seq, static_cast<std::int64_t>(payloads.size()));
+}
+
 }  // namespace
 }  // namespace d4gr::storage
