@@ -3,8 +3,9 @@
 // Backend-agnostic tests are value-parameterized on Backend and instantiated with
 // D4GR_ON_BOTH_BACKENDS(Fixture): "Backends/Fixture.Test/sqlite" and ".../postgresql".
 // TestDatabase gives each test its own databases: files in a TempDir (SQLite) or fresh
-// schemas on the run's PostgreSQL server (postgres_server.hpp). Without a running server
-// a PostgreSQL test fails (location() throws with the reason), it is never skipped.
+// schemas on the run's PostgreSQL server (tests/support/postgres_server.hpp). Without a
+// running server a PostgreSQL test fails (location() throws with the reason), it is never
+// skipped.
 #pragma once
 
 #include <gtest/gtest.h>
@@ -16,10 +17,13 @@
 
 #include "d4gr/storage/postgres.hpp"
 #include "d4gr/storage/sqlite.hpp"
-#include "postgres_server.hpp"
+#include "support/postgres_server.hpp"
 #include "temp_dir.hpp"
 
 namespace d4gr::storage::test {
+
+using test_support::PostgresServer;
+using test_support::postgres_server;
 
 enum class Backend { sqlite, postgresql };
 

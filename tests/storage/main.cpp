@@ -5,11 +5,11 @@
 
 #include <string>
 
-#include "postgres_server.hpp"
+#include "support/postgres_server.hpp"
 
 namespace {
 
-using d4gr::storage::test::PostgresServer;
+using d4gr::test_support::PostgresServer;
 
 bool wants_postgres() {
   const auto& unit = *::testing::UnitTest::GetInstance();
@@ -31,7 +31,7 @@ class PostgresEnvironment final : public ::testing::Environment {
  public:
   void SetUp() override {
     if (!wants_postgres()) return;
-    d4gr::storage::test::set_postgres_server(&server_);
+    d4gr::test_support::set_postgres_server(&server_);
     // Not an assertion here: gtest would mark every test skipped. Each PostgreSQL test
     // fails instead, saying why (TestDatabase::location), and TearDown fails the run.
     started_ = server_.start();
@@ -39,7 +39,7 @@ class PostgresEnvironment final : public ::testing::Environment {
   }
   void TearDown() override {
     server_.stop();
-    d4gr::storage::test::set_postgres_server(nullptr);
+    d4gr::test_support::set_postgres_server(nullptr);
     if (tried_ && !started_) ADD_FAILURE() << "the test PostgreSQL server did not start: " << server_.error();
   }
 

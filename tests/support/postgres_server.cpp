@@ -18,11 +18,14 @@
 #include "d4gr/storage/error.hpp"
 #include "d4gr/storage/postgres.hpp"
 
-namespace d4gr::storage::test {
+namespace d4gr::test_support {
+
+using storage::PgConnection;
+using storage::StorageError;
 
 namespace {
 
-PostgresServer* the_server = nullptr;  // set once by main.cpp, read by the tests
+PostgresServer* the_server = nullptr;  // set once by the binary's main, read by the tests
 
 std::filesystem::path find_bindir() {
   namespace fs = std::filesystem;
@@ -247,17 +250,52 @@ std::string PostgresServer::url(const std::string& schema) const {
   return out;
 }
 
-std::string PostgresServer::fresh_schema(const std::string& hint) {
-  std::string name = "t" + std::to_string(++schemas_) + "_";
+namespace {
+
+// "t17_" + the hint in [a-z0-9_], at most 60 characters: a plain SQL identifier.
+std::string identifier(const std::string& prefix, std::uint64_t n, const std::string& hint) {
+  std::string name = prefix + std::to_string(n) + "_";
   for (char c : hint) {
     const bool plain = (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_';
     name += plain ? c : (c >= 'A' && c <= 'Z') ? static_cast<char>(c - 'A' + 'a') : '_';
   }
-  name = name.substr(0, 60);
+  return name.substr(0, 60);
+}
+
+}  // namespace
+
+std::string PostgresServer::fresh_schema(const std::string& hint) {
+  const std::string name = identifier("t", ++schemas_, hint);
   PgConnection admin(url());
   // An identifier cannot be a parameter; `name` is made of [a-z0-9_] above.
   admin.exec("CREATE SCHEMA \"" + name + "\"");
   return name;
 }
 
-}  // namespace d4gr::storage::test
+}  // namespace d4gr::test_support
+
+namespace d4gr::test_support {
+
+std::string PostgresServer::database_url(const std::string& database) const {
+  return "postgresql://d4gr@127.0.0.1:" + std::to_string(port_) + "/" + database;
+}
+
+std::string PostgresServer::fresh_database(const std::string& hint) {
+  const std::string name = identifier("d", ++databases_, hint);
+  PgConnection admin(database_url("postgres"));
+  // An identifier cannot be a parameter; `name` is made of [a-z0-9_] above.
+  admin.exec("CREATE DATABASE \"" + name + "\"");
+  return name;
+}
+
+void PostgresServer::drop_database(const std::string& database) noexcept {
+  if (!running_ || database.empty()) return;
+  try {
+    PgConnection admin(database_url("postgres"));
+    admin.exec("DROP DATABASE IF EXISTS \"" + database + "\" WITH (FORCE)");
+  } catch (const std::exception&) {
+    // Best effort: the whole cluster goes at stop() anyway.
+  }
+}
+
+}  // namespace d4gr::test_support

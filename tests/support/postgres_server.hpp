@@ -1,11 +1,13 @@
-// A throwaway PostgreSQL server for one run of the storage tests, started by the tests.
+// A throwaway PostgreSQL server for one run of a test binary, started by the tests
+// (d4gr_test_support: the storage tests and the server tests share it).
 //
 // Debian's `postgresql` package (tools/install-deps.sh): initdb in a fresh temp dir, owned
 // by a non-root user when the tests run as root (PostgreSQL refuses to run as root;
 // $D4GR_TEST_PG_USER, else `postgres`, which the package creates, else `nobody`), via
 // `runuser -u USER --`; pg_ctl start on a free loopback port (listen_addresses=127.0.0.1,
-// the socket in the temp dir, fsync on); one database, d4gr_test. Each test gets its own
-// schema in it (fresh_schema), which is much cheaper than a database per test.
+// the socket in the temp dir, fsync on); one database, d4gr_test. Each storage test gets
+// its own schema in it (fresh_schema), which is much cheaper than a database per test; a
+// server test gets its own database (fresh_database: what a deployment has).
 //
 // The server is stopped and its directory removed by stop() — and also if the test
 // process dies without calling it: a watchdog shell, started first, waits for the
@@ -23,7 +25,7 @@
 #include <string>
 #include <vector>
 
-namespace d4gr::storage::test {
+namespace d4gr::test_support {
 
 class PostgresServer {
  public:
@@ -49,6 +51,12 @@ class PostgresServer {
   std::string url(const std::string& schema = {}) const;
   // Creates a new empty schema, unique within this run ("t17_name"), and returns its name.
   std::string fresh_schema(const std::string& hint);
+  // Creates a new empty database, unique within this run ("d17_name"), and returns its name;
+  // database_url(name) reaches it. drop_database ends its connections first (WITH FORCE).
+  std::string fresh_database(const std::string& hint);
+  std::string database_url(const std::string& database) const;
+  void drop_database(const std::string& database) noexcept;
+  int port() const noexcept { return port_; }
 
  private:
   // Runs argv (as the server's user when root); output goes to the log. true on exit 0.
@@ -64,11 +72,12 @@ class PostgresServer {
   int port_ = 0;
   int watchdog_fd_ = -1;  // write end of the watchdog's pipe
   std::atomic<std::uint64_t> schemas_{0};
+  std::atomic<std::uint64_t> databases_{0};
 };
 
-// The server of this test binary run, started by the gtest environment (main.cpp) when
-// a selected test needs PostgreSQL; nullptr when none does.
+// The server of this test binary run, set by the binary (the storage tests' gtest
+// environment, main.cpp, when a selected test needs PostgreSQL); nullptr when none.
 PostgresServer* postgres_server() noexcept;
 void set_postgres_server(PostgresServer* server) noexcept;
 
-}  // namespace d4gr::storage::test
+}  // namespace d4gr::test_support
