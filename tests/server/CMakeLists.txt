@@ -1,6 +1,8 @@
-# Server integration tests: the real d4gr-server on 127.0.0.1, a real Beast client.
-add_executable(server_tests harness.cpp server_test.cpp security_test.cpp)
-target_link_libraries(server_tests PRIVATE d4gr_api d4gr_engine Boost::headers Threads::Threads GTest::gtest_main d4gr_warnings)
+# Server integration tests: the real d4gr-server on 127.0.0.1, a real Beast client,
+# on each storage backend (harness.hpp: D4GR_TEST_BACKEND).
+add_executable(server_tests harness.cpp server_test.cpp security_test.cpp backend_test.cpp)
+target_link_libraries(server_tests PRIVATE d4gr_test_support d4gr_api d4gr_engine Boost::headers Threads::Threads
+                      GTest::gtest_main d4gr_warnings)
 target_compile_definitions(server_tests PRIVATE
   D4GR_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   D4GR_SERVER_BIN="$<TARGET_FILE:d4gr-server>"
@@ -9,7 +11,18 @@ add_dependencies(server_tests d4gr-server)
 if(D4GR_TSAN AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   target_compile_options(server_tests PRIVATE -Wno-tsan)  # Asio's fences (see server/CMakeLists.txt)
 endif()
-gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 180)
+# Two ctest entries, one per backend, like storage_tests: one process each, so the
+# PostgreSQL run starts its private server once (initdb + start) for all the tests,
+# each of which gets its own database. SQLite-only tests skip themselves there.
+# Two tests of server_test.cpp assert SQLite itself (readyz's journal_mode "wal"; `backup`
+# writing a copy) and do not skip themselves yet, so the PostgreSQL run leaves them out by
+# name; backend_test.cpp checks the same on both backends (ServerBackend.*).
+set(D4GR_SQLITE_ONLY_SERVER_TESTS
+    ServerTest.HealthEndpointsAreOpenAndMetricsArePrometheusText:ServerCli.TokenCreatePrintsOnlyTheTokenAndBackupWritesACopy)
+add_test(NAME server_tests.sqlite COMMAND server_tests)
+add_test(NAME server_tests.postgresql COMMAND server_tests "--gtest_filter=-${D4GR_SQLITE_ONLY_SERVER_TESTS}")
+set_tests_properties(server_tests.sqlite PROPERTIES LABELS server TIMEOUT 900 ENVIRONMENT D4GR_TEST_BACKEND=sqlite)
+set_tests_properties(server_tests.postgresql PROPERTIES LABELS server TIMEOUT 900 ENVIRONMENT D4GR_TEST_BACKEND=postgresql)
 
 # server/src/request_target.cpp alone (it has no Beast dependency): request
 # target decoding and static-file resolution.

@@ -6,10 +6,14 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <sstream>
+#include <stdexcept>
 
 #include <boost/asio/connect.hpp>
 #include <boost/asio/io_context.hpp>
@@ -17,6 +21,9 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
+#include <gtest/gtest.h>
+
+#include "support/postgres_server.hpp"
 
 namespace d4gr::test {
 
@@ -41,7 +48,48 @@ std::string lower(std::string s) {
   return s;
 }
 
+// The process's PostgreSQL server, started by the first server_process that needs it and
+// stopped at exit (a watchdog stops it if the process dies first).
+test_support::PostgresServer& shared_postgres() {
+  static std::mutex mutex;
+  static test_support::PostgresServer server;
+  static bool tried = false;
+  std::lock_guard<std::mutex> lock(mutex);
+  if (!tried) {
+    tried = true;
+    const auto t0 = std::chrono::steady_clock::now();
+    if (server.start()) {
+      const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now() - t0);
+      std::fprintf(stderr, "[harness] private PostgreSQL on 127.0.0.1:%d (started in %lld ms)\n", server.port(),
+                   static_cast<long long>(ms.count()));
+    }
+  }
+  if (!server.running())
+    throw std::runtime_error("D4GR_TEST_BACKEND=postgresql, but the test PostgreSQL server did not start: " +
+                             server.error());
+  return server;
+}
+
+// A hint for the database name: the running test's name, else its suite's.
+std::string database_hint() {
+  const auto* unit = ::testing::UnitTest::GetInstance();
+  if (const auto* info = unit->current_test_info()) return info->name();
+  if (const auto* suite = unit->current_test_suite()) return suite->name();
+  return "server";
+}
+
 }  // namespace
+
+backend test_backend() {
+  static const backend chosen = [] {
+    const char* env = std::getenv("D4GR_TEST_BACKEND");
+    if (env == nullptr || *env == '\0' || std::strcmp(env, "sqlite") == 0) return backend::sqlite;
+    if (std::strcmp(env, "postgresql") == 0) return backend::postgresql;
+    std::fprintf(stderr, "D4GR_TEST_BACKEND=%s: expected sqlite or postgresql\n", env);
+    std::abort();
+  }();
+  return chosen;
+}
 
 command_result run_command(const std::vector<std::string>& argv) {
   int fds[2];
@@ -78,12 +126,28 @@ server_process::server_process() {
   std::vector<char> buf(tmpl.begin(), tmpl.end());
   buf.push_back('\0');
   dir_ = mkdtemp(buf.data());
+  if (on_postgresql()) pg_database_ = shared_postgres().fresh_database(database_hint());
 }
 
 server_process::~server_process() {
   if (pid_ > 0) kill_hard();
   std::error_code ec;
-  if (!std::getenv("D4GR_KEEP_TEST_DIRS")) fs::remove_all(dir_, ec);
+  if (!std::getenv("D4GR_KEEP_TEST_DIRS")) {
+    fs::remove_all(dir_, ec);
+    if (!pg_database_.empty()) {
+      try {
+        shared_postgres().drop_database(pg_database_);
+      } catch (const std::exception&) {
+        // The server is gone already; its directory (and the database) go at exit.
+      }
+    }
+  }
+}
+
+std::string server_process::db() const {
+  if (!db_override_.empty()) return db_override_;
+  if (!pg_database_.empty()) return shared_postgres().database_url(pg_database_);
+  return dir_ + "/d4gr.db";
 }
 
 std::string server_process::create_token(const std::string& scope, const std::vector<std::string>& users) {

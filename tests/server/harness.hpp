@@ -2,6 +2,17 @@
 // process on 127.0.0.1 (ephemeral port, read from --port-file), and a real
 // Beast HTTP / WebSocket client. Everything waits by polling with a deadline;
 // nothing sleeps to synchronise.
+//
+// The storage backend: SQLite (a file in the server's temp dir) unless the
+// environment says D4GR_TEST_BACKEND=postgresql. Then the first server_process
+// of the test binary starts one private PostgreSQL server (tests/support/
+// postgres_server.hpp: initdb in a temp dir, a loopback port), shared by every
+// test of the process, and each server_process gets its own fresh database on
+// it (CREATE DATABASE, dropped again in its destructor), so tests stay
+// isolated; db() is then that database's postgresql:// URL, which both
+// `d4gr-server serve --db` and `d4gr-server token create --db` take. A test
+// that is about SQLite itself (a database file, a disk, `backup`) starts with
+// D4GR_SKIP_ON_POSTGRESQL("why"): it is reported skipped, never passed.
 #pragma once
 
 #include <sys/types.h>
@@ -20,6 +31,15 @@ namespace d4gr::test {
 
 using nlohmann::json;
 
+enum class backend { sqlite, postgresql };
+// From D4GR_TEST_BACKEND (unset, "" or "sqlite"; "postgresql"); any other value aborts
+// the run with a message rather than silently testing SQLite.
+backend test_backend();
+inline bool on_postgresql() { return test_backend() == backend::postgresql; }
+
+#define D4GR_SKIP_ON_POSTGRESQL(reason) \
+  if (::d4gr::test::on_postgresql()) GTEST_SKIP() << "SQLite only (D4GR_TEST_BACKEND=postgresql): " << (reason)
+
 // Runs a command to completion; its stdout.
 struct command_result {
   int exit_code = -1;
@@ -29,12 +49,15 @@ command_result run_command(const std::vector<std::string>& argv);
 
 class server_process {
  public:
-  // A fresh temporary directory with its own database.
+  // A fresh temporary directory with its own database (on PostgreSQL: a fresh
+  // database on the process's server, which is started on first use; throws when
+  // it cannot be, so the test fails saying why).
   server_process();
-  ~server_process();  // kills the server if still running, removes the directory
+  ~server_process();  // kills the server if still running, removes the directory (and the database)
 
   const std::string& dir() const { return dir_; }
-  std::string db() const { return db_override_.empty() ? dir_ + "/d4gr.db" : db_override_; }
+  // The --db of this server: dir()/d4gr.db, or the postgresql:// URL of its database.
+  std::string db() const;
   std::string log_path() const { return dir_ + "/server.log"; }
 
   // `d4gr-server token create` on this database; the printed secret.
@@ -63,6 +86,7 @@ class server_process {
  private:
   std::string dir_;
   std::string db_override_;
+  std::string pg_database_;  // on PostgreSQL: this server's database
   int fd_limit_ = 0;
   std::map<std::string, std::string> env_;
   pid_t pid_ = -1;

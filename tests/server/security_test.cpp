@@ -156,12 +156,15 @@ class SecurityTest : public ::testing::Test {
 TEST_F(SecurityTest, NoRequestReadsAFileOutsideTheWebRoot) {
   const std::string passwd = read_file("/etc/passwd");
   const std::string db_head = "SQLite format 3";
+  // The database file's path as a request target (on PostgreSQL there is no such file:
+  // the same probes, of where it would be, stay meaningful as paths).
+  const std::string db_file = on_postgresql() ? srv->dir() + "/d4gr.db" : srv->db();
   for (const std::string& target : std::vector<std::string>{"//etc/passwd", "///etc/passwd", "/%2Fetc%2Fpasswd", "/%2fetc/passwd", "//proc/self/cwd/secret.txt",
         "/../secret.txt", "/%2e%2e/secret.txt", "/%2E%2E%2Fsecret.txt", "/..%2Fsecret.txt", "/assets/../../secret.txt",
         "/assets/..%2F..%2Fsecret.txt", "/./../secret.txt", "/.%2e/secret.txt", "/leak.txt", "/etc/passwd",
         "/etc/../etc/passwd", "/%00", "/index.html%00.js", "/..%5csecret.txt", "/%5c..%5csecret.txt",
         "/.hidden", "/%2ehidden", "/assets%2Fapp.js", "/%c0%ae%c0%ae/secret.txt", "/%ff", "/assets/%2e",
-        "//" + srv->db(), "/" + srv->db(), "//" + srv->db() + "-wal"}) {
+        "//" + db_file, "/" + db_file, "//" + db_file + "-wal"}) {
     for (const std::string& token : {std::string(), admin}) {
       const std::string raw =
           get_raw(srv->port(), target, token.empty() ? std::string() : "Authorization: Bearer " + token + "\r\n");
@@ -610,6 +613,7 @@ namespace {
 using storage::test::Tmpfs;
 
 TEST(SecurityStorage, ADiskFullIs503WithRetryAfterReadsGoOnAndWritesResume) {
+  D4GR_SKIP_ON_POSTGRESQL("fills the SQLite file's own disk (a tmpfs); PostgreSQL's disk is not the server's");
   Tmpfs disk(16 * 1024 * 1024);
   if (!disk.mounted()) GTEST_SKIP() << disk.skip_reason();
   server_process s;
@@ -662,6 +666,8 @@ TEST(SecurityStorage, ADiskFullIs503WithRetryAfterReadsGoOnAndWritesResume) {
 }
 
 TEST(SecurityStorage, AReadOnlyDatabaseAtStartIsNotReadyAndSaysWhy) {
+  D4GR_SKIP_ON_POSTGRESQL("a read-only SQLite file (a tmpfs remounted read-only); the PostgreSQL storage tests "
+                          "cover a read-only server (storage_tests.postgresql)");
   Tmpfs disk(16 * 1024 * 1024);
   if (!disk.mounted()) GTEST_SKIP() << disk.skip_reason();
   server_process s;
