@@ -1,22 +1,30 @@
-// Two d4gr-server replicas behind nginx on loopback (deploy/nginx.conf.template):
-// shows that every request naming a session — REST and WebSocket — reaches the
-// replica that owns it, by three independent witnesses: the X-D4GR-Upstream
-// header nginx adds, each replica's own store (the other replica has never
-// heard of the session) and each replica's /metrics counters; and that the
-// routing survives a replica restart.
+// Two d4gr-server replicas on one PostgreSQL database behind nginx, on loopback
+// (deploy/test.sh starts the PostgreSQL; deploy/nginx.conf.template):
+//  - any replica creates a session (one request through nginx, no retry) and
+//    lists every session; tokens are shared;
+//  - every request that names a session, REST and WebSocket, is served by its
+//    owner: the hash sends it there, or the replica it reaches answers 307 and
+//    nginx follows it internally — a client through nginx never sees a 307;
+//  - a replica killed with SIGKILL: a WebSocket client reconnecting through
+//    nginx with after=SEQ is served by the other replica within 10 s and loses
+//    nothing.
+// The ownership tests need a server with --replica-id/--advertise-url (the
+// ownership protocol, docs/deploy.md); with an older server they are skipped,
+// saying so.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { spawn, execFileSync } from 'node:child_process';
 import { readFileSync, writeFileSync, mkdirSync, existsSync } from 'node:fs';
 import net from 'node:net';
 import { join } from 'node:path';
-import { ServerProcess, findServer, tempDir, until, repo } from '../tests/web/harness.mjs';
+import { ServerProcess, findServer, makeToken, tempDir, until, repo } from '../tests/web/harness.mjs';
 import { connectWs } from '../tests/web/ws-client.mjs';
 
 const NGINX = process.env.D4GR_NGINX || '/usr/sbin/nginx';
-const SESSIONS_PER_REPLICA = 3;
-let dir; let replicas; let nginx; let nginxPort; let admin; let device;
-const owner = new Map();  // session id -> replica index
+const DB = process.env.D4GR_DEPLOY_DB;
+const SESSIONS = 6;
+let dir; let server; let ownership; let replicas; let nginx; let nginxPort; let admin; let device;
+const creator = new Map();  // session id -> index of the replica that created it (its first owner)
 
 function freePort() {
   return new Promise((resolve, reject) => {
@@ -30,34 +38,57 @@ async function lb(method, path, token, body) {
   const h = {};
   if (token) h.Authorization = 'Bearer ' + token;
   if (body !== undefined) h['Content-Type'] = 'application/json';
-  const res = await fetch(`http://127.0.0.1:${nginxPort}${path}`, { method, headers: h, body: body === undefined ? undefined : JSON.stringify(body) });
+  const res = await fetch(`http://127.0.0.1:${nginxPort}${path}`, { method, headers: h, body: body === undefined ? undefined : JSON.stringify(body), redirect: 'manual' });
   const text = await res.text();
   let json = null;
   try { json = JSON.parse(text); } catch { /* not JSON */ }
   return { status: res.status, headers: res.headers, json, text, upstream: res.headers.get('x-d4gr-upstream') };
 }
 
+// A replica directly, not following redirects.
+async function direct(i, method, path, token) {
+  const h = token ? { Authorization: 'Bearer ' + token } : {};
+  const res = await fetch(replicas[i].url(path), { method, headers: h, redirect: 'manual' });
+  return { status: res.status, headers: res.headers, text: await res.text() };
+}
+
+// nginx's $upstream_addr: "A" (one replica), "A : B" (the 307 from A to B followed),
+// "A, B" (A down, the next replica tried). The replica that answered is the last.
 const replicaOf = (addr) => replicas.findIndex((r) => addr === `127.0.0.1:${r.port}`);
+const answeredBy = (upstream) => replicaOf(String(upstream).split(/ : |, /).pop().trim());
+const followed = (upstream) => String(upstream).includes(' : ');
+
+function skipUnlessOwnership(t) {
+  if (!ownership) t.skip('this d4gr-server has no --advertise-url (no session ownership yet)');
+  return !ownership;
+}
 
 before(async () => {
+  assert.ok(DB, 'D4GR_DEPLOY_DB (a postgresql:// URL) is set: run deploy/test.sh');
   dir = tempDir('d4gr-deploy-');
-  const server = findServer();
-  // One set of tokens for the fleet: created in replica 0's database, then
-  // copied to the others with the online backup before their first start.
-  replicas = [0, 1].map((i) => {
+  server = findServer();
+  let help = '';
+  try { help = execFileSync(server, ['--help'], { encoding: 'utf8', stdio: ['ignore', 'pipe', 'pipe'] }); } catch (e) { help = String(e.stderr || '') + String(e.stdout || ''); }
+  ownership = help.includes('advertise-url');
+  // One database, one set of tokens for the whole fleet.
+  admin = makeToken(server, DB, 'admin');
+  device = makeToken(server, DB, 'device', ['ann']);
+  replicas = [];
+  for (const i of [0, 1]) {
     mkdirSync(join(dir, `r${i}`));
-    return new ServerProcess({ server, dir: join(dir, `r${i}`), name: `replica-${i}` });
-  });
-  admin = replicas[0].token('admin');
-  device = replicas[0].token('device', ['ann']);
-  execFileSync(server, ['backup', replicas[1].db, '--db', replicas[0].db], { stdio: 'ignore' });
-  for (const r of replicas) await r.start(0);
+    const port = await freePort();
+    const extra = ownership ? ['--replica-id', `r${i}`, '--advertise-url', `http://127.0.0.1:${port}`] : [];
+    const r = new ServerProcess({ server, dir: join(dir, `r${i}`), db: DB, name: `replica-${i}`, extra });
+    r.port = port;
+    replicas.push(r);
+  }
+  for (const r of replicas) await r.start();
 
   nginxPort = await freePort();
   const conf = readFileSync(join(repo, 'deploy/nginx.conf.template'), 'utf8')
     .replaceAll('@RUNDIR@', dir)
     .replaceAll('@PORT@', String(nginxPort))
-    .replace(/^@SERVERS@$/m, replicas.map((r) => `        server 127.0.0.1:${r.port} max_fails=0;`).join('\n'));
+    .replace(/^@SERVERS@$/m, replicas.map((r) => `        server 127.0.0.1:${r.port} max_fails=1 fail_timeout=5s;`).join('\n'));
   writeFileSync(join(dir, 'nginx.conf'), conf);
   execFileSync(NGINX, ['-t', '-q', '-p', dir, '-c', join(dir, 'nginx.conf'), '-g', 'daemon off; user root;'], { stdio: 'pipe' });
   nginx = spawn(NGINX, ['-p', dir, '-c', join(dir, 'nginx.conf'), '-g', 'daemon off; user root;'], { stdio: ['ignore', 'pipe', 'pipe'] });
@@ -75,50 +106,45 @@ after(async () => {
   if (process.env.D4GR_KEEP_TMP !== '1' && dir) execFileSync('rm', ['-rf', dir]);
 });
 
-// Creating a session: POST /v1/sessions goes to whichever replica nginx picks
-// (no session id yet), which mints a random id. If that id does not hash to
-// the creating replica, the session would be unreachable through nginx, so
-// the client ends it on its creator and tries again (README.md: "create and
-// probe"; two tries on average with two replicas). A server-side change
-// (client-chosen ids, or ids minted to hash home) would make this one call.
-async function createOwned(body) {
-  for (let attempt = 1; attempt <= 20; attempt++) {
-    const r = await lb('POST', '/v1/sessions', device, body);
+test('any replica creates a session in one request through nginx, and both replicas list them all', async () => {
+  // No retry loop: whichever replica nginx picks creates (and owns) the session.
+  for (let i = 0; i < SESSIONS; i++) {
+    const r = await lb('POST', '/v1/sessions', device, { domain: 'kitchen', policy: 'always_ask' });
     assert.equal(r.status, 201, r.text);
-    const creator = replicaOf(r.upstream);
-    assert.ok(creator >= 0, `the creating replica is named: ${r.upstream}`);
-    const probe = await lb('GET', `/v1/sessions/${r.json.id}`, device);
-    if (probe.status === 200) {
-      assert.equal(replicaOf(probe.upstream), creator);
-      return { id: r.json.id, replica: creator, attempts: attempt };
-    }
-    assert.equal(probe.status, 404, 'the other replica does not know the session');
-    assert.notEqual(replicaOf(probe.upstream), creator);
-    const end = await replicas[creator].api('DELETE', `/v1/sessions/${r.json.id}`, device);
-    assert.equal(end.status, 200);
+    const by = answeredBy(r.upstream);
+    assert.ok(by >= 0, `the creating replica is named: ${r.upstream}`);
+    creator.set(r.json.id, by);
   }
-  throw new Error('could not create an owned session in 20 tries');
-}
-
-test('sessions are created on the replica their id hashes to, on both replicas', async () => {
-  const count = [0, 0];
-  let tries = 0;
-  while (Math.min(...count) < SESSIONS_PER_REPLICA && tries < 60) {
-    const s = await createOwned({ domain: 'kitchen', policy: 'always_ask' });
-    tries += s.attempts;
-    if (count[s.replica] >= SESSIONS_PER_REPLICA) {
-      await lb('DELETE', `/v1/sessions/${s.id}`, device);
-      continue;
-    }
-    owner.set(s.id, s.replica);
-    count[s.replica]++;
+  const counts = [0, 1].map((i) => [...creator.values()].filter((x) => x === i).length);
+  console.log(`# ${SESSIONS} sessions created through nginx: ${counts.join(' + ')} by replica 0 + 1`);
+  // The shared database: every replica lists every session, whoever created it.
+  for (const i of [0, 1]) {
+    const list = await replicas[i].api('GET', '/v1/sessions?limit=100', admin);
+    assert.equal(list.status, 200, list.text);
+    const ids = new Set(list.json.sessions.map((s) => s.id));
+    for (const id of creator.keys()) assert.ok(ids.has(id), `replica ${i} lists ${id}`);
   }
-  assert.deepEqual(count, [SESSIONS_PER_REPLICA, SESSIONS_PER_REPLICA], `sessions per replica after ${tries} creations`);
-  console.log(`# ${owner.size} sessions, ${count.join(' + ')}, in ${tries} creation attempts`);
+  // Tokens are in the shared database too: both replicas accept both tokens.
+  for (const i of [0, 1]) assert.equal((await replicas[i].api('GET', '/v1/domains', device)).status, 200);
 });
 
-test("every REST request for a session reaches its owner; the other replica never hears of it", async () => {
-  for (const [id, r] of owner) {
+test("a replica that does not own a session answers 307 to the owner's advertise-url, with X-D4GR-Owner", async (t) => {
+  if (skipUnlessOwnership(t)) return;
+  for (const [id, owner] of creator) {
+    const other = 1 - owner;
+    const path = `/v1/sessions/${id}/history?limit=5`;
+    const res = await direct(other, 'GET', path, device);
+    assert.equal(res.status, 307, res.text);
+    assert.equal(res.headers.get('location'), replicas[owner].url(path));
+    assert.equal(res.headers.get('x-d4gr-owner'), `r${owner}`);
+    assert.equal((await direct(owner, 'GET', path, device)).status, 200);
+  }
+});
+
+test('every REST request for a session is served by its owner through nginx; no client sees a 307', async (t) => {
+  if (skipUnlessOwnership(t)) return;
+  let redirected = 0; let total = 0;
+  for (const [id, owner] of creator) {
     const calls = [
       ['POST', `/v1/sessions/${id}/events`, { readings: { 'faucet_1.state': 'on' } }],
       ['POST', `/v1/sessions/${id}/speech`, { text: 'yes' }],
@@ -132,29 +158,30 @@ test("every REST request for a session reaches its owner; the other replica neve
     for (const [m, p, b] of calls) {
       const res = await lb(m, p, device, b);
       assert.equal(res.status, 200, `${m} ${p}: ${res.text.slice(0, 200)}`);
-      assert.equal(replicaOf(res.upstream), r, `${m} ${p} answered by replica ${r}`);
+      assert.equal(answeredBy(res.upstream), owner, `${m} ${p} answered by the owner (upstream ${res.upstream})`);
+      total++;
+      if (followed(res.upstream)) redirected++;
     }
-    // Witness 2: the stores. The owner has the whole history; the other has no such session.
-    const mine = await replicas[r].api('GET', `/v1/sessions/${id}/history?limit=1000`, admin);
-    assert.equal(mine.json.events.filter((e) => e.kind === 'sensor').length, 3);
-    const other = await replicas[1 - r].api('GET', `/v1/sessions/${id}`, admin);
-    assert.equal(other.status, 404, 'the other replica has never seen the session');
+    // The POST bodies reached the owner whole, also through a followed 307.
+    const h = await replicas[owner].api('GET', `/v1/sessions/${id}/history?limit=1000`, admin);
+    assert.equal(h.json.events.filter((e) => e.kind === 'sensor').length, 3);
   }
+  console.log(`# ${total} requests, ${redirected} of them through a followed 307`);
+  assert.ok(redirected > 0, 'some requests hashed to the non-owner (the 307 path was exercised)');
 });
 
-test('the WebSocket through nginx reaches the owner too', async () => {
-  for (const [id, r] of owner) {
+test('the WebSocket through nginx reaches the owner, through a followed 307 when the hash picks the other', async (t) => {
+  if (skipUnlessOwnership(t)) return;
+  for (const [id, owner] of creator) {
     const c = await connectWs({ port: nginxPort, path: `/v1/sessions/${id}/ws?after=0`, protocols: ['d4gr.v1', 'bearer.' + device] });
     assert.equal(c.status, 101, c.body);
-    assert.equal(replicaOf(c.headers['x-d4gr-upstream']), r, 'the upgrade went to the owner');
+    assert.equal(answeredBy(c.headers['x-d4gr-upstream']), owner, `the upgrade went to the owner (${c.headers['x-d4gr-upstream']})`);
     const first = await c.ws.next();
-    assert.equal(first.seq, 1, 'the replay starts at seq 1: the owner has the history');
+    assert.equal(first.seq, 1, 'the replay starts at seq 1');
     c.ws.send({ type: 'sensor', readings: { 'hand_1.dry': 'yes' }, id: 'lb' });
     const ack = await c.ws.until((m) => m.type === 'ack' && m.id === 'lb');
     assert.equal(ack.input, 'sensor');
     c.ws.close();
-    const mine = await replicas[r].api('GET', `/v1/sessions/${id}/history?limit=1000`, admin);
-    assert.ok(mine.json.events.some((e) => e.kind === 'sensor' && e.payload.id === 'lb'), 'the owner logged the WebSocket input');
   }
 });
 
@@ -167,40 +194,95 @@ function counter(metrics, route, method, status) {
   return n;
 }
 
-test("each replica's /metrics counts exactly its own sessions' events", async () => {
+test("each replica's /metrics counts exactly its own sessions' events; nginx's log names the owner last", async (t) => {
+  if (skipUnlessOwnership(t)) return;
   for (const [i, rep] of replicas.entries()) {
     const m = (await rep.api('GET', '/metrics')).text;
-    const owned = [...owner.values()].filter((r) => r === i).length;
+    const owned = [...creator.values()].filter((r) => r === i).length;
     assert.equal(counter(m, '/v1/sessions/{id}/events', 'POST', '200'), 3 * owned, `replica ${i}: 3 events for each of its ${owned} sessions`);
     assert.equal(counter(m, '/v1/sessions/{id}/speech', 'POST', '200'), owned, `replica ${i}: one answer per session`);
   }
-  // Witness 3: nginx's own log names the same owner for every session line.
   const log = readFileSync(join(dir, 'access.log'), 'utf8').trim().split('\n');
   for (const line of log) {
     const sid = /session=(\S+)/.exec(line)?.[1];
-    if (!sid || !owner.has(sid)) continue;
-    const up = /upstream=(\S+)/.exec(line)[1];
-    assert.equal(replicaOf(up), owner.get(sid), line);
+    if (!sid || !creator.has(sid)) continue;
+    const up = /upstream=(.*) rt=/.exec(line)[1];
+    assert.equal(answeredBy(up), creator.get(sid), line);
+    assert.ok(!/" 307 /.test(line), `no 307 reached a client: ${line}`);
   }
   assert.ok(!log.some((l) => /access_token|d4gr_[A-Za-z0-9_-]{43}/.test(l)), 'no token in the access log');
 });
 
-test('after a replica restarts, its sessions still route to it and are restored', async () => {
-  const r = 1;
-  const port = replicas[r].port;
-  await replicas[r].stop('SIGTERM');
-  const theirs = [...owner].filter(([, x]) => x === r).map(([id]) => id);
-  // While it is down its sessions fail (502) instead of going to the wrong replica.
-  const down = await lb('GET', `/v1/sessions/${theirs[0]}`, device);
-  assert.equal(down.status, 502);
-  await replicas[r].start(port);
-  for (const id of theirs) {
-    const res = await lb('POST', `/v1/sessions/${id}/events`, device, { readings: { 'faucet_1.state': 'off' } });
-    assert.equal(res.status, 200, res.text);
-    assert.equal(replicaOf(res.upstream), r);
-    assert.ok(res.json.seq > 10, `the restored session continues its log (seq ${res.json.seq})`);
+test('a replica killed with SIGKILL: its WebSocket clients reconnect through nginx with after=SEQ, lose nothing, and are served by the other within 10 s', async (t) => {
+  if (skipUnlessOwnership(t)) return;
+  const dead = 1; const alive = 0;
+  let theirs = [...creator].filter(([, x]) => x === dead).map(([id]) => id);
+  if (theirs.length === 0) {
+    // All sessions happened to land on replica 0: make one on replica 1 directly.
+    const r = await replicas[dead].api('POST', '/v1/sessions', device, { domain: 'kitchen', policy: 'always_ask' });
+    assert.equal(r.status, 201, r.text);
+    creator.set(r.json.id, dead);
+    theirs = [r.json.id];
   }
-  // Routes without a session still work through nginx.
+  const id = theirs[0];
+  // A live client on the doomed owner, through nginx, with every event acknowledged.
+  const c = await connectWs({ port: nginxPort, path: `/v1/sessions/${id}/ws?after=0`, protocols: ['d4gr.v1', 'bearer.' + device] });
+  assert.equal(c.status, 101, c.body);
+  assert.equal(answeredBy(c.headers['x-d4gr-upstream']), dead);
+  let seen = 0;
+  const seqs = [];
+  const history = new Set(['ack', 'question', 'instruction', 'belief']);  // one frame per logged event
+  const take = (m) => { if (history.has(m.type)) { seqs.push(m.seq); seen = Math.max(seen, m.seq); } };
+  c.ws.send({ type: 'sensor', readings: { 'faucet_1.state': 'off' }, id: 'before-kill' });
+  await c.ws.until((m) => { take(m); return m.type === 'ack' && m.id === 'before-kill'; });
+  const acked = (await replicas[dead].api('GET', `/v1/sessions/${id}`, admin)).json.last_seq;
+  // Drain what is already sent (the replay), then kill.
+  while (seen < acked) take(await c.ws.next());
+  await replicas[dead].stop('SIGKILL');
+  await c.ws.waitClose(5000);
+
+  const killedAt = Date.now();
+  let again = null; let attempts = 0;
+  while (Date.now() - killedAt < 10000) {
+    attempts++;
+    try {
+      const r = await connectWs({ port: nginxPort, path: `/v1/sessions/${id}/ws?after=${seen}`, protocols: ['d4gr.v1', 'bearer.' + device], timeout: 3000 });
+      if (r.status === 101) { again = r; break; }
+    } catch { /* refused or cut: try again */ }
+    await new Promise((res) => setTimeout(res, 250));
+  }
+  const took = Date.now() - killedAt;
+  assert.ok(again, `reconnected through nginx within 10 s (${attempts} attempts)`);
+  assert.equal(answeredBy(again.headers['x-d4gr-upstream']), alive, `served by the other replica (${again.headers['x-d4gr-upstream']})`);
+  console.log(`# WebSocket reconnected through nginx ${took} ms after the SIGKILL, ${attempts} attempt(s)`);
+  // Nothing lost: the new owner continues the same log after SEQ.
+  again.ws.send({ type: 'sensor', readings: { 'faucet_1.state': 'on' }, id: 'after-kill' });
+  const ack = await again.ws.until((m) => { take(m); return m.type === 'ack' && m.id === 'after-kill'; });
+  assert.equal(ack.input, 'sensor');
+  again.ws.close();
+  const h = await replicas[alive].api('GET', `/v1/sessions/${id}/history?limit=1000`, admin);
+  assert.equal(h.status, 200, h.text);
+  const logSeqs = h.json.events.map((e) => e.seq);
+  assert.deepEqual(logSeqs, logSeqs.map((_, k) => k + 1), 'the log is gapless 1..N');
+  assert.ok(logSeqs.length > acked, `the log went on past the ${acked} events acknowledged before the kill`);
+  assert.ok(h.json.events.some((e) => e.kind === 'sensor' && e.payload?.id === 'before-kill'), 'the acknowledged event is there');
+  assert.ok(h.json.events.some((e) => e.kind === 'sensor' && e.payload?.id === 'after-kill'), "the new owner's event is there");
+  assert.ok(new Set(seqs).size === seqs.length, 'no frame was delivered twice across the reconnect');
+
+  // The dead replica's other sessions answer through nginx too (taken over on demand).
+  for (const other of theirs.slice(1)) {
+    const res = await lb('POST', `/v1/sessions/${other}/events`, device, { readings: { 'faucet_1.state': 'off' } });
+    assert.equal(res.status, 200, res.text);
+    assert.equal(answeredBy(res.upstream), alive);
+  }
+  // Back on the same port with the same id: it owns nothing of what was taken over,
+  // and nginx still serves those sessions (hash to it, then a followed 307).
+  await replicas[dead].start();
+  for (const sid of theirs) {
+    const res = await lb('GET', `/v1/sessions/${sid}/belief`, device);
+    assert.equal(res.status, 200, res.text);
+    assert.equal(answeredBy(res.upstream), alive, `still served by the replica that took it over (${res.upstream})`);
+  }
   assert.equal((await lb('GET', '/v1/domains', device)).status, 200);
   const page = await lb('GET', '/');
   assert.equal(page.status, existsSync(join(repo, 'web/dist/index.html')) ? 200 : 404);
