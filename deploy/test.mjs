@@ -13,7 +13,7 @@
 // saying so.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { spawn, execFileSync } from 'node:child_process';
+import { spawn, spawnSync, execFileSync } from 'node:child_process';
 import { readFileSync, writeFileSync, mkdirSync, existsSync } from 'node:fs';
 import net from 'node:net';
 import { join } from 'node:path';
@@ -67,9 +67,8 @@ before(async () => {
   assert.ok(DB, 'D4GR_DEPLOY_DB (a postgresql:// URL) is set: run deploy/test.sh');
   dir = tempDir('d4gr-deploy-');
   server = findServer();
-  let help = '';
-  try { help = execFileSync(server, ['--help'], { encoding: 'utf8', stdio: ['ignore', 'pipe', 'pipe'] }); } catch (e) { help = String(e.stderr || '') + String(e.stdout || ''); }
-  ownership = help.includes('advertise-url');
+  const help = spawnSync(server, ['--help'], { encoding: 'utf8' });  // the usage goes to stderr
+  ownership = `${help.stdout}${help.stderr}`.includes('--advertise-url');
   // One database, one set of tokens for the whole fleet.
   admin = makeToken(server, DB, 'admin');
   device = makeToken(server, DB, 'device', ['ann']);
@@ -115,8 +114,22 @@ test('any replica creates a session in one request through nginx, and both repli
     assert.ok(by >= 0, `the creating replica is named: ${r.upstream}`);
     creator.set(r.json.id, by);
   }
+  // Coverage, not a client's need: the 307 path needs a session whose id hashes to the
+  // replica that did not create it (each does with probability 1/2); make more if none.
+  if (ownership) {
+    const hashesAway = async (id) => followed((await lb('GET', `/v1/sessions/${id}/belief`, device)).upstream);
+    let away = false;
+    for (const id of creator.keys()) if (await hashesAway(id)) { away = true; break; }
+    for (let extra = 0; !away && extra < 20; extra++) {
+      const r = await lb('POST', '/v1/sessions', device, { domain: 'kitchen', policy: 'always_ask' });
+      assert.equal(r.status, 201, r.text);
+      creator.set(r.json.id, answeredBy(r.upstream));
+      away = await hashesAway(r.json.id);
+    }
+    assert.ok(away, 'a session whose id hashes to the other replica');
+  }
   const counts = [0, 1].map((i) => [...creator.values()].filter((x) => x === i).length);
-  console.log(`# ${SESSIONS} sessions created through nginx: ${counts.join(' + ')} by replica 0 + 1`);
+  console.log(`# ${creator.size} sessions created through nginx: ${counts.join(' + ')} by replica 0 + 1`);
   // The shared database: every replica lists every session, whoever created it.
   for (const i of [0, 1]) {
     const list = await replicas[i].api('GET', '/v1/sessions?limit=100', admin);
@@ -128,37 +141,44 @@ test('any replica creates a session in one request through nginx, and both repli
   for (const i of [0, 1]) assert.equal((await replicas[i].api('GET', '/v1/domains', device)).status, 200);
 });
 
+// The routes that need the session's live state (events, speech, belief,
+// next-instruction, end, the WebSocket) are the owner's; history and the session
+// record are read from the shared database by any replica.
 test("a replica that does not own a session answers 307 to the owner's advertise-url, with X-D4GR-Owner", async (t) => {
   if (skipUnlessOwnership(t)) return;
   for (const [id, owner] of creator) {
     const other = 1 - owner;
-    const path = `/v1/sessions/${id}/history?limit=5`;
+    const path = `/v1/sessions/${id}/belief`;
     const res = await direct(other, 'GET', path, device);
     assert.equal(res.status, 307, res.text);
     assert.equal(res.headers.get('location'), replicas[owner].url(path));
     assert.equal(res.headers.get('x-d4gr-owner'), `r${owner}`);
     assert.equal((await direct(owner, 'GET', path, device)).status, 200);
+    // The log and the record: any replica, from the database.
+    assert.equal((await direct(other, 'GET', `/v1/sessions/${id}/history?limit=5`, device)).status, 200);
+    assert.equal((await direct(other, 'GET', `/v1/sessions/${id}`, device)).status, 200);
   }
 });
 
-test('every REST request for a session is served by its owner through nginx; no client sees a 307', async (t) => {
+test('every REST request for a session is served through nginx, by its owner when it needs the live session; no client sees a 307', async (t) => {
   if (skipUnlessOwnership(t)) return;
   let redirected = 0; let total = 0;
   for (const [id, owner] of creator) {
     const calls = [
-      ['POST', `/v1/sessions/${id}/events`, { readings: { 'faucet_1.state': 'on' } }],
-      ['POST', `/v1/sessions/${id}/speech`, { text: 'yes' }],
-      ['POST', `/v1/sessions/${id}/events`, { readings: { 'hand_1.soapy': 'yes' } }],
-      ['POST', `/v1/sessions/${id}/events`, { readings: { 'hand_1.soapy': 'no', 'hand_1.dirty': 'no', 'hand_1.dry': 'no' } }],
-      ['GET', `/v1/sessions/${id}/belief`],
-      ['GET', `/v1/sessions/${id}/next-instruction`],
-      ['GET', `/v1/sessions/${id}/history?limit=1000`],
-      ['GET', `/v1/sessions/${id}`],
+      ['POST', `/v1/sessions/${id}/events`, { readings: { 'faucet_1.state': 'on' } }, true],
+      ['POST', `/v1/sessions/${id}/speech`, { text: 'yes' }, true],
+      ['POST', `/v1/sessions/${id}/events`, { readings: { 'hand_1.soapy': 'yes' } }, true],
+      ['POST', `/v1/sessions/${id}/events`, { readings: { 'hand_1.soapy': 'no', 'hand_1.dirty': 'no', 'hand_1.dry': 'no' } }, true],
+      ['GET', `/v1/sessions/${id}/belief`, undefined, true],
+      ['GET', `/v1/sessions/${id}/next-instruction`, undefined, true],
+      ['GET', `/v1/sessions/${id}/history?limit=1000`, undefined, false],
+      ['GET', `/v1/sessions/${id}`, undefined, false],
     ];
-    for (const [m, p, b] of calls) {
+    for (const [m, p, b, ownersOnly] of calls) {
       const res = await lb(m, p, device, b);
       assert.equal(res.status, 200, `${m} ${p}: ${res.text.slice(0, 200)}`);
-      assert.equal(answeredBy(res.upstream), owner, `${m} ${p} answered by the owner (upstream ${res.upstream})`);
+      if (ownersOnly) assert.equal(answeredBy(res.upstream), owner, `${m} ${p} answered by the owner (upstream ${res.upstream})`);
+      else assert.ok(!followed(res.upstream), `${m} ${p} answered where the hash sent it (upstream ${res.upstream})`);
       total++;
       if (followed(res.upstream)) redirected++;
     }
@@ -172,10 +192,12 @@ test('every REST request for a session is served by its owner through nginx; no 
 
 test('the WebSocket through nginx reaches the owner, through a followed 307 when the hash picks the other', async (t) => {
   if (skipUnlessOwnership(t)) return;
+  let redirected = 0;
   for (const [id, owner] of creator) {
     const c = await connectWs({ port: nginxPort, path: `/v1/sessions/${id}/ws?after=0`, protocols: ['d4gr.v1', 'bearer.' + device] });
     assert.equal(c.status, 101, c.body);
     assert.equal(answeredBy(c.headers['x-d4gr-upstream']), owner, `the upgrade went to the owner (${c.headers['x-d4gr-upstream']})`);
+    if (followed(c.headers['x-d4gr-upstream'])) redirected++;
     const first = await c.ws.next();
     assert.equal(first.seq, 1, 'the replay starts at seq 1');
     c.ws.send({ type: 'sensor', readings: { 'hand_1.dry': 'yes' }, id: 'lb' });
@@ -183,6 +205,8 @@ test('the WebSocket through nginx reaches the owner, through a followed 307 when
     assert.equal(ack.input, 'sensor');
     c.ws.close();
   }
+  console.log(`# ${creator.size} WebSocket upgrades, ${redirected} of them through a followed 307`);
+  assert.ok(redirected > 0, 'an upgrade followed the 307 to the owner');
 });
 
 function counter(metrics, route, method, status) {
@@ -206,9 +230,10 @@ test("each replica's /metrics counts exactly its own sessions' events; nginx's l
   for (const line of log) {
     const sid = /session=(\S+)/.exec(line)?.[1];
     if (!sid || !creator.has(sid)) continue;
+    assert.ok(!/" 307 /.test(line), `no 307 reached a client: ${line}`);
+    if (!/\/(events|speech|belief|next-instruction|ws)" /.test(line)) continue;  // the owner's routes
     const up = /upstream=(.*) rt=/.exec(line)[1];
     assert.equal(answeredBy(up), creator.get(sid), line);
-    assert.ok(!/" 307 /.test(line), `no 307 reached a client: ${line}`);
   }
   assert.ok(!log.some((l) => /access_token|d4gr_[A-Za-z0-9_-]{43}/.test(l)), 'no token in the access log');
 });
