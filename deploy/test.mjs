@@ -201,8 +201,8 @@ test('the WebSocket through nginx reaches the owner, through a followed 307 when
     const first = await c.ws.next();
     assert.equal(first.seq, 1, 'the replay starts at seq 1');
     c.ws.send({ type: 'sensor', readings: { 'hand_1.dry': 'yes' }, id: 'lb' });
-    const ack = await c.ws.until((m) => m.type === 'ack' && m.id === 'lb');
-    assert.equal(ack.input, 'sensor');
+    const ack = await c.ws.until((m) => m.kind === 'sensor' && m.id === 'lb');
+    assert.equal(ack.data.source, 'ws');
     c.ws.close();
   }
   console.log(`# ${creator.size} WebSocket upgrades, ${redirected} of them through a followed 307`);
@@ -256,10 +256,10 @@ test('a replica killed with SIGKILL: its WebSocket clients reconnect through ngi
   assert.equal(answeredBy(c.headers['x-d4gr-upstream']), dead);
   let seen = 0;
   const seqs = [];
-  const history = new Set(['ack', 'question', 'instruction', 'belief']);  // one frame per logged event
-  const take = (m) => { if (history.has(m.type)) { seqs.push(m.seq); seen = Math.max(seen, m.seq); } };
+  // One frame per logged event (it has a `kind`); control frames (pong, error) have a `type`.
+  const take = (m) => { if (m.kind !== undefined) { seqs.push(m.seq); seen = Math.max(seen, m.seq); } };
   c.ws.send({ type: 'sensor', readings: { 'faucet_1.state': 'off' }, id: 'before-kill' });
-  await c.ws.until((m) => { take(m); return m.type === 'ack' && m.id === 'before-kill'; });
+  await c.ws.until((m) => { take(m); return m.kind === 'sensor' && m.id === 'before-kill'; });
   const acked = (await replicas[dead].api('GET', `/v1/sessions/${id}`, admin)).json.last_seq;
   // Drain what is already sent (the replay), then kill.
   while (seen < acked) take(await c.ws.next());
@@ -282,16 +282,16 @@ test('a replica killed with SIGKILL: its WebSocket clients reconnect through ngi
   console.log(`# WebSocket reconnected through nginx ${took} ms after the SIGKILL, ${attempts} attempt(s)`);
   // Nothing lost: the new owner continues the same log after SEQ.
   again.ws.send({ type: 'sensor', readings: { 'faucet_1.state': 'on' }, id: 'after-kill' });
-  const ack = await again.ws.until((m) => { take(m); return m.type === 'ack' && m.id === 'after-kill'; });
-  assert.equal(ack.input, 'sensor');
+  const ack = await again.ws.until((m) => { take(m); return m.kind === 'sensor' && m.id === 'after-kill'; });
+  assert.equal(ack.data.source, 'ws');
   again.ws.close();
   const h = await replicas[alive].api('GET', `/v1/sessions/${id}/history?limit=1000`, admin);
   assert.equal(h.status, 200, h.text);
   const logSeqs = h.json.events.map((e) => e.seq);
   assert.deepEqual(logSeqs, logSeqs.map((_, k) => k + 1), 'the log is gapless 1..N');
   assert.ok(logSeqs.length > acked, `the log went on past the ${acked} events acknowledged before the kill`);
-  assert.ok(h.json.events.some((e) => e.kind === 'sensor' && e.payload?.id === 'before-kill'), 'the acknowledged event is there');
-  assert.ok(h.json.events.some((e) => e.kind === 'sensor' && e.payload?.id === 'after-kill'), "the new owner's event is there");
+  assert.ok(h.json.events.some((e) => e.kind === 'sensor' && e.id === 'before-kill'), 'the acknowledged event is there');
+  assert.ok(h.json.events.some((e) => e.kind === 'sensor' && e.id === 'after-kill'), "the new owner's event is there");
   assert.ok(new Set(seqs).size === seqs.length, 'no frame was delivered twice across the reconnect');
 
   // The dead replica's other sessions answer through nginx too (taken over on demand).

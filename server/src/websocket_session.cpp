@@ -1,5 +1,6 @@
 #include "websocket_session.hpp"
 
+#include "d4gr/api/event_log.hpp"
 #include "d4gr/api/messages.hpp"
 
 namespace d4gr::server {
@@ -82,9 +83,9 @@ void websocket_session::fetch_backlog() {
   const std::int64_t page = std::max<std::int64_t>(
       1, std::min<std::int64_t>(l.max_page, static_cast<std::int64_t>(l.ws_queue_messages / 2)));
   fetching_ = true;
-  // The read runs on the worker pool, never on this connection's strand.
+  // The read runs on the blocking pool, never on this connection's strand.
   auto& svc = state_->api.services();
-  net::post(svc.workers, [self = shared_from_this(), &svc, from = *backlog_from_, page]() {
+  net::post(svc.blocking, [self = shared_from_this(), &svc, from = *backlog_from_, page]() {
     std::vector<storage::EventRecord> rows;
     bool failed = false;
     try {
@@ -98,7 +99,7 @@ void websocket_session::fetch_backlog() {
       if (failed) return self->begin_close(1011, "the history could not be read; reconnect with after=" +
                                                      std::to_string(*self->backlog_from_));
       for (const auto& e : rows) {
-        self->send_now(std::make_shared<const std::string>(api::frame_text(e.kind, e.seq, e.time_ms, e.payload)));
+        self->send_now(std::make_shared<const std::string>(api::event_text(e.seq, e.time_ms, e.kind, e.payload)));
         self->last_seq_ = e.seq;
         self->backlog_from_ = e.seq;
       }
@@ -125,17 +126,25 @@ void websocket_session::arm_auth_timer() {
 
 void websocket_session::on_auth_timer(error_code ec) {
   if (ec || closing_ || close_after_queue_) return;
-  bool valid = true;
-  try {
-    valid = state_->api.services().auth.authenticate(plan_.token_secret).has_value();
-  } catch (const std::exception& ex) {
-    state_->log.warn("websocket token re-check failed", {{"error", ex.what()}});  // keep it; check again
-  }
-  if (!valid) {
-    state_->log.info("websocket closed: token revoked", {{"session_id", plan_.session->id()}, {"token_id", plan_.token_id}});
-    return begin_close(4401, "the token was revoked", /*urgent=*/true);
-  }
-  arm_auth_timer();
+  // The lookup may read the store: on the blocking pool, the verdict back on the strand.
+  auto& svc = state_->api.services();
+  net::post(svc.blocking, [self = shared_from_this(), &svc]() {
+    bool valid = true;
+    try {
+      valid = svc.auth.authenticate(self->plan_.token_secret).has_value();
+    } catch (const std::exception& ex) {
+      svc.log.warn("websocket token re-check failed", {{"error", ex.what()}});  // keep it; check again
+    }
+    net::post(self->ws_.get_executor(), [self, valid]() {
+      if (self->closing_ || self->close_after_queue_) return;
+      if (!valid) {
+        self->state_->log.info("websocket closed: token revoked",
+                               {{"session_id", self->plan_.session->id()}, {"token_id", self->plan_.token_id}});
+        return self->begin_close(4401, "the token was revoked", /*urgent=*/true);
+      }
+      self->arm_auth_timer();
+    });
+  });
 }
 
 void websocket_session::do_read() {
@@ -206,7 +215,7 @@ void websocket_session::handle_text(const std::string& text) {
       if (deferred_pongs_.size() < 16) deferred_pongs_.push_back(id);  // a ping flood while resuming is not queued
       return;
     }
-    json pong{{"type", "pong"}, {"seq", last_seq_}};
+    json pong{{"type", "pong"}, {"last_seq", last_seq_}};
     if (!id.is_null()) pong["id"] = id;
     return send_now(std::make_shared<const std::string>(pong.dump()));
   }
@@ -247,7 +256,7 @@ void websocket_session::caught_up() {
     auto pongs = std::move(self->deferred_pongs_);
     self->deferred_pongs_.clear();
     for (const auto& id : pongs) {
-      json pong{{"type", "pong"}, {"seq", self->last_seq_}};
+      json pong{{"type", "pong"}, {"last_seq", self->last_seq_}};
       if (!id.is_null()) pong["id"] = id;
       self->send_now(std::make_shared<const std::string>(pong.dump()));
     }

@@ -81,3 +81,8 @@ PostgresServer* postgres_server() noexcept;
 void set_postgres_server(PostgresServer* server) noexcept;
 
 }  // namespace d4gr::test_support
+
+// The name it had in tests/storage (tests/server/replica_test.cpp still uses it).
+namespace d4gr::storage::test {
+using test_support::PostgresServer;
+}  // namespace d4gr::storage::test
