@@ -271,6 +271,11 @@ class server_root {
 
   // ---- stopping: the reverse of starting ----
   void stop() {
+    // What is left only flushes what was acknowledged: a further signal must not kill the
+    // process half-way through it. (The signal set is gone with serve(), and Asio put the
+    // default action back when it went.)
+    std::signal(SIGINT, SIG_IGN);
+    std::signal(SIGTERM, SIG_IGN);
     blocking_->join();
     workers_->join();
     for (auto& live : sessions_->all()) live->forget_watchers_after_stop();

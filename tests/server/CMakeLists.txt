@@ -14,13 +14,8 @@ endif()
 # Two ctest entries, one per backend, like storage_tests: one process each, so the
 # PostgreSQL run starts its private server once (initdb + start) for all the tests,
 # each of which gets its own database. SQLite-only tests skip themselves there.
-# Two tests of server_test.cpp assert SQLite itself (readyz's journal_mode "wal"; `backup`
-# writing a copy) and do not skip themselves yet, so the PostgreSQL run leaves them out by
-# name; backend_test.cpp checks the same on both backends (ServerBackend.*).
-set(D4GR_SQLITE_ONLY_SERVER_TESTS
-    ServerTest.HealthEndpointsAreOpenAndMetricsArePrometheusText:ServerCli.TokenCreatePrintsOnlyTheTokenAndBackupWritesACopy)
 add_test(NAME server_tests.sqlite COMMAND server_tests)
-add_test(NAME server_tests.postgresql COMMAND server_tests "--gtest_filter=-${D4GR_SQLITE_ONLY_SERVER_TESTS}")
+add_test(NAME server_tests.postgresql COMMAND server_tests)
 set_tests_properties(server_tests.sqlite PROPERTIES LABELS server TIMEOUT 900 ENVIRONMENT D4GR_TEST_BACKEND=sqlite)
 set_tests_properties(server_tests.postgresql PROPERTIES LABELS server TIMEOUT 900 ENVIRONMENT D4GR_TEST_BACKEND=postgresql)
 

@@ -124,7 +124,7 @@ TEST_F(ServerTest, HealthEndpointsAreOpenAndMetricsArePrometheusText) {
   EXPECT_EQ(c.get("/healthz", "").status, 200);
   auto ready = c.get("/readyz", "");
   EXPECT_EQ(ready.status, 200);
-  EXPECT_EQ(ready.json_body()["store"]["journal_mode"], "wal");
+  EXPECT_EQ(ready.json_body()["store"]["journal_mode"], on_postgresql() ? "postgresql" : "wal");
   auto m = c.get("/metrics", "");
   EXPECT_EQ(m.status, 200);
   for (const char* name : {"d4gr_http_requests_total", "d4gr_step_duration_seconds_bucket", "d4gr_sessions_open",
@@ -707,6 +707,7 @@ TEST(ServerShutdown, SigtermClosesWebSocketsWith1001AndKeepsEverything) {
 }
 
 TEST(ServerCli, TokenCreatePrintsOnlyTheTokenAndBackupWritesACopy) {
+  D4GR_SKIP_ON_POSTGRESQL("backup is SQLite's online backup (PostgreSQL: pg_dump; ServerBackend.* checks the refusal)");
   server_process srv;
   auto r = run_command({D4GR_SERVER_BIN, "token", "create", "--db", srv.db(), "--scope", "caregiver", "--user", "a",
                         "--user", "b"});
