@@ -311,14 +311,7 @@ void live_session::on_engine_done(std::shared_ptr<input> in, std::shared_ptr<out
     // Our lease is not fresh: another replica may be about to take the session over.
     api::Problem p{api::errc::storage_unavailable, "this replica cannot renew its ownership lease now; retry"};
     p.retry_after = 1;
-    finish_input(*in, {std::move(p), {}});
-    if (in->kind == input_kind::end) {
-      busy_ = false;
-      pump();
-    } else {
-      rebuild_then_resume();
-    }
-    return;
+    return refuse_step(*in, std::move(p));
   }
   storage::AppendRequest req;
   req.session_id = record_.id;
@@ -353,13 +346,7 @@ void live_session::on_engine_done(std::shared_ptr<input> in, std::shared_ptr<out
     });
   });
   if (!st.ok()) {
-    finish_input(*in, {problem_of(st, "the event log"), {}});
-    if (in->kind == input_kind::end) {
-      busy_ = false;
-      pump();
-    } else {
-      rebuild_then_resume();
-    }
+    refuse_step(*in, problem_of(st, "the event log"));
   }
 }
 
@@ -377,14 +364,7 @@ void live_session::on_durable(std::shared_ptr<input> in, std::shared_ptr<outcome
   }
   if (!status.ok()) {
     ctx_.log.error("append failed", {{"session_id", record_.id}, {"status", status.to_string()}});
-    finish_input(*in, {problem_of(status, "the event log"), {}});
-    if (in->kind == input_kind::end) {
-      busy_ = false;
-      pump();
-    } else {
-      rebuild_then_resume();
-    }
-    return;
+    return refuse_step(*in, problem_of(status, "the event log"));
   }
   last_seq_ = first_seq + static_cast<std::int64_t>(frames.size()) - 1;
   view_ = out->belief;
@@ -407,6 +387,17 @@ void live_session::on_durable(std::shared_ptr<input> in, std::shared_ptr<outcome
   busy_ = false;
   finish_input(*in, {std::nullopt, std::move(body)});
   pump();
+}
+
+void live_session::refuse_step(input& in, api::Problem problem) {
+  finish_input(in, {std::move(problem), {}});
+  if (in.kind == input_kind::end) {
+    // Ending touched no engine state.
+    busy_ = false;
+    pump();
+  } else {
+    rebuild_then_resume();  // the engine ran ahead of the log: roll it back
+  }
 }
 
 void live_session::rebuild_then_resume() {

@@ -168,6 +168,8 @@ class live_session : public std::enable_shared_from_this<live_session> {
                   std::vector<std::shared_ptr<const std::string>> frames, storage::Status status);
   void finish_input(input& in, step_reply reply);
   void rebuild_then_resume();  // roll the engine back to the durable log
+  // The step of `in` is not made durable: answer `problem`, then go on (strand).
+  void refuse_step(input& in, api::Problem problem);
   void relinquish_now(const std::string& reason);  // strand
   void attach_from(std::shared_ptr<watcher> w, std::int64_t from);  // strand
   void serve_reads();          // strand, not busy: answer the reads that waited
