@@ -184,11 +184,7 @@ void live_session::enqueue(input in) {
   net::dispatch(strand_, [self = shared_from_this(), in = std::move(in)]() mutable {
     auto refuse = [&](api::Problem p) { in.done(step_reply{std::move(p), {}, self->last_seq_}); };
     if (!self->ctx_.accepting.load()) return refuse({api::errc::shutting_down, "the server is shutting down"});
-    if (self->moved_) {
-      api::Problem p{api::errc::session_moved, "session " + self->record_.id + " moved to another replica; retry"};
-      p.retry_after = 1;
-      return refuse(std::move(p));
-    }
+    if (self->moved_) return refuse(moved_problem(self->record_.id));
     if (self->ended_) return refuse({api::errc::session_ended, "session " + self->record_.id + " has ended"});
     if (in.kind != input_kind::end) {
       if (self->queue_.size() >= self->ctx_.limits.session_queue) {
@@ -271,9 +267,7 @@ void live_session::pump() {
     auto in = std::make_shared<input>(std::move(queue_.front()));
     queue_.pop_front();
     if (moved_) {
-      api::Problem p{api::errc::session_moved, "session " + record_.id + " moved to another replica; retry"};
-      p.retry_after = 1;
-      finish_input(*in, {std::move(p), {}});
+      finish_input(*in, {moved_problem(record_.id), {}});
       continue;
     }
     if (ended_) {
@@ -307,12 +301,8 @@ void live_session::on_engine_done(std::shared_ptr<input> in, std::shared_ptr<out
     rebuild_then_resume();
     return;
   }
-  if (ctx_.may_write && !ctx_.may_write()) {
-    // Our lease is not fresh: another replica may be about to take the session over.
-    api::Problem p{api::errc::storage_unavailable, "this replica cannot renew its ownership lease now; retry"};
-    p.retry_after = 1;
-    return refuse_step(*in, std::move(p));
-  }
+  // Our lease is not fresh: another replica may be about to take the session over.
+  if (!ctx_.lease_fresh()) return refuse_step(*in, lease_problem());
   storage::AppendRequest req;
   req.session_id = record_.id;
   if (!ctx_.replica_id.empty()) req.owner_id = ctx_.replica_id;
@@ -354,9 +344,7 @@ void live_session::on_durable(std::shared_ptr<input> in, std::shared_ptr<outcome
                               std::vector<std::shared_ptr<const std::string>> frames, storage::Status status) {
   if (status == storage::errc::not_owner) {
     // Fenced: another replica took the session over. Nothing of this step is in the log.
-    api::Problem p{api::errc::session_moved, "session " + record_.id + " moved to another replica; retry"};
-    p.retry_after = 1;
-    finish_input(*in, {std::move(p), {}});
+    finish_input(*in, {moved_problem(record_.id), {}});
     relinquish_now(status.message());
     busy_ = false;
     pump();  // every queued input is refused the same way

@@ -72,6 +72,8 @@ struct session_context {
   std::string replica_id;
   std::function<bool()> may_write;
   std::function<void(const std::string& id)> on_lost;
+  // may_write(), true when no replica service is wired in (tools, tests).
+  bool lease_fresh() const { return !may_write || may_write(); }
 
   session_context(net::thread_pool& w, net::thread_pool& b, storage::Store& s, metrics& m, logger& l,
                   const Limits& lim)

@@ -404,7 +404,7 @@ void rest_api::ready(ctx& c) {
     p.retry_after = 5;
     return c.fail(p);
   }
-  if (s_.session_ctx.may_write && !s_.session_ctx.may_write()) {
+  if (!s_.session_ctx.lease_fresh()) {
     // The lease lapsed (the database is unreachable from here): another replica may take
     // our sessions over; a balancer should send nothing new this way.
     api::Problem p{errc::storage_unavailable, "this replica cannot renew its ownership lease"};
@@ -414,7 +414,7 @@ void rest_api::ready(ctx& c) {
   const auto info = s_.store.info();
   c.reply(200, {{"status", "ready"},
                 {"phase", to_string(s_.life.now())},
-                {"replica", {{"id", s_.session_ctx.replica_id}, {"may_write", !s_.session_ctx.may_write || s_.session_ctx.may_write()}}},
+                {"replica", {{"id", s_.session_ctx.replica_id}, {"may_write", s_.session_ctx.lease_fresh()}}},
                 {"sessions_open", s_.sessions.size()},
                 {"store", {{"schema_version", info.schema_version},
                            {"journal_mode", info.journal_mode},

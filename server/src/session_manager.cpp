@@ -39,6 +39,20 @@ api::Result<std::shared_ptr<live_session>> session_manager::load(const storage::
   return s;
 }
 
+namespace {
+api::Problem ended_problem(const std::string& id) {
+  return {api::errc::session_ended, "session " + id + " has ended; its history is at /v1/sessions/" + id + "/history"};
+}
+}  // namespace
+
+void session_manager::adopt(const std::shared_ptr<live_session>& s) {
+  {
+    std::lock_guard lock(mutex_);
+    sessions_[s->id()] = s;
+  }
+  ctx_.stats.sessions_open++;
+}
+
 std::size_t session_manager::restore_all(int threads) {
   // What this replica owned when it stopped (a restart with the same id takes it
   // back at once). Sessions of other or departed replicas are claimed on demand.
@@ -61,11 +75,7 @@ std::size_t session_manager::restore_all(int threads) {
         ctx_.log.error("cannot restore session", {{"session_id", rec.id}, {"error", s.problem().detail}});
         continue;
       }
-      {
-        std::lock_guard lock(mutex_);
-        sessions_[rec.id] = s.value();
-      }
-      ctx_.stats.sessions_open++;
+      adopt(s.value());
       restored++;
     }
   };
@@ -79,7 +89,7 @@ std::size_t session_manager::restore_all(int threads) {
 api::Result<session_manager::location> session_manager::locate(const storage::SessionRecord& rec) {
   if (auto s = find(rec.id)) return location{s, {}, {}};
   if (rec.status == storage::SessionStatus::ended)
-    return api::Problem{api::errc::session_ended, "session " + rec.id + " has ended; its history is at /v1/sessions/" + rec.id + "/history"};
+    return ended_problem(rec.id);
   auto elsewhere = [&](const storage::SessionOwner& o) -> std::optional<location> {
     if (o.owner_id && *o.owner_id != ctx_.replica_id && o.owner_live && !o.owner_address.empty())
       return location{nullptr, o.owner_address, *o.owner_id};
@@ -88,17 +98,13 @@ api::Result<session_manager::location> session_manager::locate(const storage::Se
   auto owner = ctx_.store.session_owner(rec.id);
   if (!owner) return api::Problem{api::errc::session_not_found, "no session " + rec.id};
   if (auto l = elsewhere(*owner)) return *l;
-  if (ctx_.may_write && !ctx_.may_write()) {
-    api::Problem p{api::errc::storage_unavailable, "this replica cannot renew its ownership lease now; retry"};
-    p.retry_after = 1;
-    return p;
-  }
+  if (!ctx_.lease_fresh()) return lease_problem();
   std::lock_guard claim_lock(claim_mutex_);
   if (auto s = find(rec.id)) return location{s, {}, {}};
   const auto previous = owner->owner_id;
   if (auto st = ctx_.store.claim_session(rec.id, ctx_.replica_id); !st.ok()) {
     if (st == storage::errc::session_ended)
-      return api::Problem{api::errc::session_ended, "session " + rec.id + " has ended; its history is at /v1/sessions/" + rec.id + "/history"};
+      return ended_problem(rec.id);
     if (st == storage::errc::not_owner) {
       // Someone else won the race for it: send the client there.
       if (auto again = ctx_.store.session_owner(rec.id))
@@ -117,11 +123,7 @@ api::Result<session_manager::location> session_manager::locate(const storage::Se
     ctx_.log.error("cannot take over session", {{"session_id", rec.id}, {"error", s.problem().detail}});
     return s.problem();
   }
-  {
-    std::lock_guard lock(mutex_);
-    sessions_[rec.id] = s.value();
-  }
-  ctx_.stats.sessions_open++;
+  adopt(s.value());
   ctx_.stats.sessions_claimed++;
   ctx_.log.info(previous && *previous != ctx_.replica_id ? "session taken over" : "session claimed",
                 {{"session_id", rec.id},
@@ -200,11 +202,7 @@ api::Result<storage::SessionRecord> session_manager::create(const api::CreateSes
   rec.config = config.dump();
   rec.domain_sha256 = version->sha256;
   if (!ctx_.replica_id.empty()) rec.owner_id = ctx_.replica_id;  // the creator owns it
-  if (ctx_.may_write && !ctx_.may_write()) {
-    api::Problem p{api::errc::storage_unavailable, "this replica cannot renew its ownership lease now; retry"};
-    p.retry_after = 1;
-    return p;
-  }
+  if (!ctx_.lease_fresh()) return lease_problem();
 
   auto s = std::make_shared<live_session>(ctx_, net::make_strand(ioc_), rec, domain);
   if (auto err = s->restore({})) return api::Problem{api::errc::internal, "cannot start the engine: " + *err};
@@ -223,11 +221,7 @@ api::Result<storage::SessionRecord> session_manager::create(const api::CreateSes
     stored_documents_.insert(version->sha256);
   }
   if (auto st = ctx_.store.create_session(rec); !st.ok()) return problem_of(st, "the session");
-  {
-    std::lock_guard lock(mutex_);
-    sessions_[rec.id] = s;
-  }
-  ctx_.stats.sessions_open++;
+  adopt(s);
   return rec;
 }
 

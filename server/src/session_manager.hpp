@@ -58,6 +58,8 @@ class session_manager {
 
  private:
   void forget(const std::string& id);
+  // Holds `s` here from now on (the map and the open-sessions gauge).
+  void adopt(const std::shared_ptr<live_session>& s);
   // Builds the live session of `rec` from its log. The error, or the session.
   api::Result<std::shared_ptr<live_session>> load(const storage::SessionRecord& rec);
 

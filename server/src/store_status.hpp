@@ -32,4 +32,18 @@ inline api::Problem problem_of(const storage::Status& st, const std::string& wha
   return p;
 }
 
+// This replica's ownership lease is not fresh (replica.hpp): it must not write now.
+inline api::Problem lease_problem() {
+  api::Problem p{api::errc::storage_unavailable, "this replica cannot renew its ownership lease now; retry"};
+  p.retry_after = 1;
+  return p;
+}
+
+// Another replica took session `id` over while the request was here: retry (it is redirected).
+inline api::Problem moved_problem(const std::string& id) {
+  api::Problem p{api::errc::session_moved, "session " + id + " moved to another replica; retry"};
+  p.retry_after = 1;
+  return p;
+}
+
 }  // namespace d4gr::server
