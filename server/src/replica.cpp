@@ -103,7 +103,6 @@ void replica::beat() {
       superseded_ = true;
       break;
     } else {
-      failed_++;
       if (!may_write() && !lost) {
         lost = true;
         log_.error("replica lease lapsed: writes stop until it is renewed", {{"replica_id", id_}, {"status", st.to_string()}});

@@ -53,8 +53,6 @@ class replica {
   std::chrono::milliseconds lease() const noexcept { return lease_; }
   // True while the last successful renewal is recent enough (see above).
   bool may_write() const noexcept;
-  // Renewals that failed since start (metrics).
-  std::uint64_t failed_renewals() const noexcept { return failed_.load(); }
 
  private:
   void beat();  // heartbeat thread
@@ -68,7 +66,6 @@ class replica {
   std::string address_;
   reconcile_fn reconcile_;
   std::atomic<std::int64_t> valid_until_ns_{0};  // steady clock
-  std::atomic<std::uint64_t> failed_{0};
   std::mutex mutex_;
   std::condition_variable wake_;
   bool stopping_ = false;
